@@ -24,6 +24,7 @@ computed identically from both sides, and the constants c move to the right-hand
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -69,7 +70,8 @@ def dummy_offsets(config: Config, params, position: jnp.ndarray, time=0.0):
     if params.motion is None:
         body = params.gravity
     else:
-        body = params.motion.wall_body_force(params.gravity, time, position[owner])
+        with jax.named_scope("motion"):
+            body = params.motion.wall_body_force(params.gravity, time, position[owner])
     return params.rho * jnp.sum((position[na:] - position[owner]) * body, axis=-1)
 
 

@@ -105,6 +105,13 @@ def collide(
     return position.at[:nf].add(dt * du), velocity.at[:nf].add(du)
 
 
+def _measure_probes(config: Config, state: State) -> jnp.ndarray:
+    if not config.probes:
+        return jnp.zeros((0,), state.position.dtype)
+    with jax.named_scope("probes"):
+        return probes.measure(config, state.position, state.pressure)
+
+
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
     nf, na = config.n_fluid, config.n_active
@@ -120,7 +127,8 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
     if params.motion is None:
         body = params.gravity
     else:  # tank-frame fictitious forces (motion.py)
-        body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
+        with jax.named_scope("motion"):
+            body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
     u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
     x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star)
@@ -128,9 +136,10 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
 
     # 3. collision safeguard
     if config.collision:
-        x_star, u_star = collide(config, pairs_star, x_star, u_star, dt)
-        search = _refresh(config, search, x_star)  # a violent collision may outrun the skin
-        pairs_star = operators.pairs(config, x_star, search.table)
+        with jax.named_scope("collision"):
+            x_star, u_star = collide(config, pairs_star, x_star, u_star, dt)
+            search = _refresh(config, search, x_star)  # a violent collision may outrun the skin
+            pairs_star = operators.pairs(config, x_star, search.table)
     displacement = _max_shift(config, x_star, search.origin)
 
     # 4. number density and free surface
@@ -146,8 +155,9 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
         source = pressure.mixed_source(config, params, div_u, n_ref)
     neumann = config.wall_condition == "neumann" and config.n_dummy > 0
     if neumann:
-        offsets = boundary.dummy_offsets(config, params, x_star, state.time + dt)
-        couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets)
+        with jax.named_scope("neumann"):
+            offsets = boundary.dummy_offsets(config, params, x_star, state.time + dt)
+            couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets)
     else:
         couplings = None
     system = pressure.assemble(config, params, pairs_star, surface, source, couplings)
@@ -168,10 +178,11 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
 
     # 7. particle shifting
     if config.shifting:
-        search = _refresh(config, search, position)
-        pairs_new = operators.pairs(config, position, search.table)
-        dr = shifting.shift(config, pairs_new, surface, u_max, params.shift_coefficient, dt)
-        position = position.at[:nf].add(dr)
+        with jax.named_scope("shifting"):
+            search = _refresh(config, search, position)
+            pairs_new = operators.pairs(config, position, search.table)
+            dr = shifting.shift(config, pairs_new, surface, u_max, params.shift_coefficient, dt)
+            position = position.at[:nf].add(dr)
 
     # diagnostics and error flags
     finite = (
@@ -204,7 +215,7 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
         rebuilt=search.rebuilt.astype(jnp.int32),
         max_displacement=displacement,
         flags=flags,
-        probes=probes.measure(config, new_state.position, new_state.pressure),
+        probes=_measure_probes(config, new_state),
     )
     return new_state, diag
 

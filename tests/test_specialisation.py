@@ -1,0 +1,40 @@
+"""A scene compiles only the physics it uses: the lowered step of a fixed tank without probes,
+shifting or Neumann walls contains none of those operations, and one that uses them does."""
+
+import re
+
+import jax
+
+from jaxmps import scenes
+from jaxmps.motion import Sway
+from jaxmps.probes import PressureProbe
+from jaxmps.step import step
+
+OPTIONAL = {"motion", "probes", "shifting", "neumann"}
+
+
+def compiled_scopes(scene) -> set[str]:
+    """Named scopes (jax.named_scope in step.py / boundary.py) present in the lowered step."""
+    text = (
+        jax.jit(step, static_argnums=0)
+        .lower(scene.config, scene.params, scene.state)
+        .as_text(debug_info=True)
+    )
+    return set(re.findall(r"step\)/([a-z_]+)/", text))
+
+
+def test_fixed_classic_tank_compiles_no_optional_physics():
+    scopes = compiled_scopes(scenes.hydrostatic(l0=0.05, method="classic", collision=False))
+    assert not scopes & (OPTIONAL | {"collision"}), scopes
+
+
+def test_moving_tank_with_probes_compiles_them():
+    scene = scenes.sloshing(
+        length=0.4,
+        depth=0.2,
+        l0=0.04,
+        motion=Sway(0.01, 6.0),
+        probes=[PressureProbe("p", 0.0, 0.1)],
+        method="sun",
+    )
+    assert OPTIONAL <= compiled_scopes(scene)
