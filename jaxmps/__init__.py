@@ -11,7 +11,7 @@ jax.config.update("jax_enable_x64", True)
 from jaxmps import presets, scenes  # noqa: E402
 from jaxmps.calibrate import CalibrationError, calibrate  # noqa: E402
 from jaxmps.config import DUMMY, FLUID, WALL, Config  # noqa: E402
-from jaxmps.rollout import rollout  # noqa: E402
+from jaxmps.rollout import fit_capacities, rollout  # noqa: E402
 from jaxmps.simulate import Result, SimulationError, simulate  # noqa: E402
 from jaxmps.state import Params, State  # noqa: E402
 from jaxmps.step import Diagnostics, step  # noqa: E402
@@ -26,6 +26,7 @@ __all__ = [
     "Diagnostics",
     "step",
     "rollout",
+    "fit_capacities",
     "simulate",
     "Result",
     "SimulationError",

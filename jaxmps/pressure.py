@@ -153,8 +153,9 @@ def pcg(
 def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, SolveInfo]:
     """p = A^-1 b by PCG warm-started from x0, differentiable through the implicit adjoint.
 
-    `lax.custom_linear_solve(symmetric=True)` differentiates by solving A^T lambda = g with the
-    same solver, which is valid because A is symmetric and the solves are converged.
+    `lax.custom_linear_solve(symmetric=True)` differentiates by solving A^T lambda = g = A lambda
+    with the same PCG (from lambda = 0: the previous pressure is no guess for the adjoint),
+    which is valid because A is symmetric and the solves are converged to the same tolerance.
     """
     inv_diag = 1.0 / system.diagonal
     tol = config.tolerance
@@ -163,6 +164,15 @@ def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, So
     def run(matvec, b):
         return pcg(matvec, b, x0, jax.lax.stop_gradient(inv_diag), tol, config.cg_maxiter)
 
+    def run_adjoint(matvec, b):  # the adjoint variable has other units: start from zero
+        zero = jnp.zeros_like(b)
+        return pcg(matvec, b, zero, jax.lax.stop_gradient(inv_diag), tol, config.cg_maxiter)
+
     return jax.lax.custom_linear_solve(
-        lambda x: apply(system, x), system.rhs, run, symmetric=True, has_aux=True
+        lambda x: apply(system, x),
+        system.rhs,
+        run,
+        transpose_solve=run_adjoint,
+        symmetric=True,
+        has_aux=True,
     )

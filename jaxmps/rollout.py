@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 
 import jax
+import numpy as np
 
 from jaxmps.config import Config
+from jaxmps.neighbors import CELL_OVERFLOW, NEIGHBOR_OVERFLOW, describe_errors
 from jaxmps.state import Params, State
 from jaxmps.step import Diagnostics, rollout_steps
 
@@ -57,3 +61,41 @@ def rollout(
     if checkpoint:
         return run_checkpointed(scene.config, params, state, n_steps, checkpoint)
     return run_steps(scene.config, params, state, n_steps)
+
+
+def fit_capacities(
+    scene,
+    n_steps: int,
+    *,
+    params: Params | None = None,
+    state: State | None = None,
+    margin: float = 1.2,
+    max_tries: int = 6,
+):
+    """The scene with neighbour capacities sized from a forward pass of n_steps: row_capacity
+    and max_neighbors = ceil(margin x the largest seen) + 1, after growing them until the pass
+    does not overflow. Use it before differentiating a long rollout, whose capacities cannot
+    grow inside the run (an overflow there is an error flag, never a silent drop). Raises
+    RuntimeError when another error (a particle leaving the domain, a NaN) stops the pass."""
+    config = scene.config
+    params = scene.params if params is None else params
+    state = scene.state if state is None else state
+    for _ in range(max_tries):
+        _, diag = run_steps(config, params, state, n_steps)
+        flags = int(np.bitwise_or.reduce(np.asarray(diag.flags)))
+        overflow = flags & (CELL_OVERFLOW | NEIGHBOR_OVERFLOW)
+        if flags & ~(overflow | 32):
+            raise RuntimeError(f"the forward pass failed: {describe_errors(flags)}")
+        seen_row = int(np.max(diag.max_row))
+        seen_k = int(np.max(diag.max_neighbors))
+        if not overflow:
+            sized = config.replace(
+                row_capacity=math.ceil(margin * seen_row) + 1,
+                max_neighbors=math.ceil(margin * seen_k) + 1,
+            )
+            return dataclasses.replace(scene, config=sized)
+        config = config.replace(
+            row_capacity=max(math.ceil(1.5 * seen_row), config.row_capacity + 1),
+            max_neighbors=max(math.ceil(1.5 * seen_k), config.max_neighbors + 1),
+        )
+    raise RuntimeError(f"capacities still overflow after {max_tries} forward passes")
