@@ -64,6 +64,13 @@ def _set(params, path: str, value):
     return dataclasses.replace(params, **{head: new})
 
 
+def moving_average(x: jnp.ndarray, width: int) -> jnp.ndarray:
+    """Centred moving average over `width` samples, x_bar_k = mean of x over the window
+    around k (shorter windows at the ends)."""
+    kernel = jnp.ones(width, x.dtype)
+    return jnp.convolve(x, kernel, mode="same") / jnp.convolve(jnp.ones_like(x), kernel, "same")
+
+
 def _to_unit(value, lo, hi):
     u = np.clip((value - lo) / (hi - lo), 1e-6, 1 - 1e-6)
     return float(np.log(u / (1 - u)))
@@ -79,13 +86,16 @@ def calibrate(
     steps: int = 30,
     optimizer=None,
     checkpoint: int | None = None,
+    smooth: float | None = None,
     progress: bool = True,
     out: str | None = None,
 ) -> CalibrationResult:
     """Fit the parameters named in `fit` ({path: (lo, hi)}) so that the scene's probes match
     `target` ({probe name: (times [s], values)}). n_steps defaults to covering the last target
-    time (plus the largest allowed offset). Returns the fitted Params, values and history
-    (also written to `out` as JSON when given)."""
+    time (plus the largest allowed offset). smooth (s): average the simulated histories over a
+    window of that length before resampling (for records of lower bandwidth than the
+    particle pressure, whose step-to-step noise would otherwise dominate the loss). Returns
+    the fitted Params, values and history (also written to `out` as JSON when given)."""
     params0 = scene.params if params0 is None else params0
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
     names = [p.name for p in scene.config.probes]
@@ -127,8 +137,10 @@ def calibrate(
         offset = v.get("time_offset", 0.0)
         total = 0.0
         for name, (t, y) in data.items():
-            col = names.index(name)
-            sim = jnp.interp(t + offset, t_sim, diag.probes[:, col])
+            history = diag.probes[:, names.index(name)]
+            if smooth:
+                history = moving_average(history, max(1, round(smooth / dt)))
+            sim = jnp.interp(t + offset, t_sim, history)
             total = total + jnp.mean(((sim - y) / scales[name]) ** 2)
         return total / len(data), diag.flags
 
