@@ -3,6 +3,7 @@
 Layout:
     /particles/kind            (N,) int8     FLUID=0, WALL=1, DUMMY=2
     /frames/time               (F,)          s
+    /frames/step               (F,) int64    step index of each frame
     /frames/position           (F, N, 2)     m
     /frames/velocity           (F, N, 2)     m/s
     /frames/pressure           (F, N)        Pa
@@ -12,7 +13,13 @@ Layout:
                                              max_displacement, flags)
     /probes/<name>/time, value (S,)          every step: s, and Pa (pressure) or m (level)
     root attributes: scene, config (JSON), params (JSON), meta (JSON), jaxmps_version,
-                     status ("running", "complete" or the error message)
+                     status ("running", "complete", "interrupted" or the error message),
+                     frames (frames completely written), row_capacity, max_neighbors (the
+                     capacities in use at the last frame), and for a restart: case (TOML of
+                     the case that built the scene, when known), t_end, save_every
+
+Next to each file the Writer puts an XDMF sidecar (`result.xmf`, see `write_xdmf`) so that
+ParaView opens the particles with pressure, velocity and kind as point data.
 """
 
 from __future__ import annotations
@@ -30,7 +37,16 @@ class Writer:
     """Appends frames and per-step diagnostics to an HDF5 file, flushing after each write so
     an interrupted run keeps everything written so far."""
 
-    def __init__(self, path: str | os.PathLike, scene, params) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        scene,
+        params,
+        *,
+        case: str | None = None,
+        t_end: float | None = None,
+        save_every: int | None = None,
+    ) -> None:
         from jaxmps import __version__
 
         self.path = os.fspath(path)
@@ -43,10 +59,18 @@ class Writer:
         f.attrs["meta"] = json.dumps(scene.meta)
         f.attrs["jaxmps_version"] = __version__
         f.attrs["status"] = "running"
+        f.attrs["frames"] = 0
+        if case is not None:
+            f.attrs["case"] = case
+        if t_end is not None:
+            f.attrs["t_end"] = float(t_end)
+        if save_every is not None:
+            f.attrs["save_every"] = int(save_every)
         f.create_dataset("particles/kind", data=scene.kinds)
         n = scene.config.n_total
         dtype = scene.config.dtype
         f.create_dataset("frames/time", shape=(0,), maxshape=(None,), dtype=dtype)
+        f.create_dataset("frames/step", shape=(0,), maxshape=(None,), dtype=np.int64)
         for name, tail in (("position", (n, 2)), ("velocity", (n, 2)), ("pressure", (n,))):
             f.create_dataset(
                 f"frames/{name}",
@@ -58,17 +82,79 @@ class Writer:
         f.create_group("diagnostics")
         f.flush()
 
-    def frame(self, time: float, position, velocity, pressure) -> None:
+    @classmethod
+    def reopen(cls, path: str | os.PathLike) -> Writer:
+        """Open an existing result file to append to it (a restart)."""
+        self = cls.__new__(cls)
+        self.path = os.fspath(path)
+        if not os.path.exists(self.path):
+            raise FileNotFoundError(f"no result file to resume: {self.path}")
+        self.file = h5py.File(self.path, "r+")
+        return self
+
+    def frame(
+        self,
+        time: float,
+        position,
+        velocity,
+        pressure,
+        *,
+        step: int | None = None,
+        capacity: tuple[int, int] | None = None,
+    ) -> None:
+        """Append one frame; the `frames` attribute counts it only once all of it is written.
+        capacity: (row_capacity, max_neighbors) in use, kept so a restart continues with it."""
         f = self.file
-        k = f["frames/time"].shape[0]
-        for name, value in (("time", time), ("position", position), ("velocity", velocity)):
+        k = int(f.attrs.get("frames", f["frames/time"].shape[0]))
+        values = dict(time=time, position=position, velocity=velocity, pressure=pressure)
+        if "frames/step" in f:
+            values["step"] = -1 if step is None else step
+        for name, value in values.items():
             ds = f[f"frames/{name}"]
             ds.resize(k + 1, axis=0)
             ds[k] = np.asarray(value)
-        ds = f["frames/pressure"]
-        ds.resize(k + 1, axis=0)
-        ds[k] = np.asarray(pressure)
+        if capacity is not None:
+            f.attrs["row_capacity"], f.attrs["max_neighbors"] = (int(c) for c in capacity)
+        f.attrs["frames"] = k + 1
         f.flush()
+
+    def restart(self) -> dict:
+        """Truncate the file to its last complete frame and return what a restart needs:
+        frames (time, step, position, velocity, pressure arrays), diagnostics and probe values
+        up to that frame's step, the capacities, and the run attributes. Diagnostics and
+        probes written after the last frame (an interrupted chunk) are dropped."""
+        f = self.file
+        if "frames/step" not in f or "save_every" not in f.attrs:
+            raise ValueError(
+                f"{self.path} was written without restart information (an older jaxmps); "
+                "run it again from the start"
+            )
+        n = int(f.attrs.get("frames", min(f[f"frames/{k}"].shape[0] for k in f["frames"])))
+        if n < 1:
+            raise ValueError(f"{self.path} holds no complete frame; run it again from the start")
+        for ds in f["frames"].values():
+            ds.resize(n, axis=0)
+        frames = {k: ds[...] for k, ds in f["frames"].items()}
+        steps = int(frames["step"][-1])
+        for ds in f["diagnostics"].values():
+            ds.resize(min(steps, ds.shape[0]), axis=0)
+        for g in f.get("probes", {}).values():
+            for ds in g.values():
+                ds.resize(min(steps, ds.shape[0]), axis=0)
+        f.attrs["status"] = "running"
+        f.flush()
+        return dict(
+            frames=frames,
+            diagnostics={k: ds[...] for k, ds in f["diagnostics"].items()},
+            probes={name: g["value"][...] for name, g in f.get("probes", {}).items()},
+            row_capacity=int(f.attrs["row_capacity"]),
+            max_neighbors=int(f.attrs["max_neighbors"]),
+            config=str(f.attrs["config"]),
+            params=str(f.attrs["params"]),
+            save_every=int(f.attrs["save_every"]),
+            t_end=float(f.attrs["t_end"]),
+            case=str(f.attrs["case"]) if "case" in f.attrs else None,
+        )
 
     def diagnostics(self, diag: dict[str, np.ndarray]) -> None:
         g = self.file["diagnostics"]
@@ -102,6 +188,89 @@ class Writer:
                 self.file.attrs["summary"] = json.dumps(summary)
             self.file.close()
             self.file = None
+            write_xdmf(self.path)
+
+
+def read_run_info(path: str | os.PathLike) -> dict:
+    """The restart attributes of a result file: case (TOML or None), t_end, save_every,
+    status, scene."""
+    with h5py.File(path, "r") as f:
+        a = f.attrs
+        return dict(
+            case=str(a["case"]) if "case" in a else None,
+            t_end=float(a["t_end"]) if "t_end" in a else None,
+            save_every=int(a["save_every"]) if "save_every" in a else None,
+            status=str(a["status"]),
+            scene=str(a["scene"]),
+            frames=int(a.get("frames", f["frames/time"].shape[0])),
+        )
+
+
+_XDMF_TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
+
+
+def _xdmf_item(h5name: str, ds, frame: int | None) -> str:
+    """A DataItem for dataset `ds`: the whole of it, or the hyperslab of one frame."""
+    kind = _XDMF_TYPES[ds.dtype.kind]
+    if kind == "Int" and ds.dtype.itemsize == 1:
+        kind = "Char"
+    shape = ds.shape
+    data = (
+        f'<DataItem Dimensions="{" ".join(map(str, shape))}" NumberType="{kind}" '
+        f'Precision="{ds.dtype.itemsize}" Format="HDF">{h5name}:{ds.name}</DataItem>'
+    )
+    if frame is None:
+        return data
+    tail = shape[1:]
+    rank = len(shape)
+    start = " ".join(map(str, (frame,) + (0,) * (rank - 1)))
+    stride = " ".join(["1"] * rank)
+    count = " ".join(map(str, (1, *tail)))
+    return (
+        f'<DataItem ItemType="HyperSlab" Dimensions="{" ".join(map(str, tail))}" '
+        f'Type="HyperSlab"><DataItem Dimensions="3 {rank}" Format="XML">{start} {stride} '
+        f"{count}</DataItem>{data}</DataItem>"
+    )
+
+
+def write_xdmf(path: str | os.PathLike, xmf_path: str | os.PathLike | None = None) -> str:
+    """Write the XDMF 3 sidecar of a result file (default: same name, .xmf) and return its
+    path: a temporal collection with one Polyvertex grid per frame, geometry XY from
+    /frames/position and point data pressure (scalar), velocity (2-component vector) and
+    kind (0 fluid, 1 wall, 2 dummy), each a hyperslab of the HDF5 datasets."""
+    path = os.fspath(path)
+    xmf_path = os.fspath(xmf_path) if xmf_path else os.path.splitext(path)[0] + ".xmf"
+    h5name = os.path.relpath(path, os.path.dirname(os.path.abspath(xmf_path)))
+    with h5py.File(path, "r") as f:
+        n_frames = int(f.attrs.get("frames", f["frames/time"].shape[0]))
+        times = f["frames/time"][:n_frames]
+        pos, vel, pres = (f[f"frames/{k}"] for k in ("position", "velocity", "pressure"))
+        kind = f["particles/kind"]
+        n = kind.shape[0]
+        grids = []
+        for k in range(min(n_frames, pos.shape[0], vel.shape[0], pres.shape[0])):
+            grids.append(
+                f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{float(times[k])!r}"/>'
+                f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
+                f'NodesPerElement="1"/>'
+                f'<Geometry GeometryType="XY">{_xdmf_item(h5name, pos, k)}</Geometry>'
+                f'<Attribute Name="pressure" AttributeType="Scalar" Center="Node">'
+                f"{_xdmf_item(h5name, pres, k)}</Attribute>"
+                f'<Attribute Name="velocity" AttributeType="Vector" Center="Node">'
+                f"{_xdmf_item(h5name, vel, k)}</Attribute>"
+                f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
+                f"{_xdmf_item(h5name, kind, None)}</Attribute></Grid>"
+            )
+    text = (
+        '<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n'
+        '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude"><Domain>\n'
+        '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+        + "\n".join(grids)
+        + "\n</Grid></Domain></Xdmf>\n"
+    )
+    with open(xmf_path, "w", encoding="utf-8") as out:
+        out.write(text)
+    return xmf_path
 
 
 def load(path: str | os.PathLike):
@@ -109,7 +278,8 @@ def load(path: str | os.PathLike):
     from jaxmps.simulate import Result
 
     with h5py.File(path, "r") as f:
-        frames = {k: f[f"frames/{k}"][...] for k in ("time", *FRAME_FIELDS)}
+        n = int(f.attrs.get("frames", f["frames/time"].shape[0]))
+        frames = {k: f[f"frames/{k}"][:n] for k in ("time", *FRAME_FIELDS)}
         diagnostics = {k: v[...] for k, v in f["diagnostics"].items()}
         probes = {
             name: {"time": g["time"][...], "value": g["value"][...]}
@@ -130,4 +300,6 @@ def load(path: str | os.PathLike):
             summary=json.loads(f.attrs["summary"]) if "summary" in f.attrs else {},
             path=os.fspath(path),
             probes=probes,
+            steps=f["frames/step"][:n] if "frames/step" in f else None,
+            case=str(f.attrs["case"]) if "case" in f.attrs else None,
         )

@@ -69,6 +69,8 @@ class Result:
     summary: dict = field(default_factory=dict)
     path: str | None = None
     probes: dict = field(default_factory=dict)  # name -> {"time": (S,), "value": (S,)}
+    steps: np.ndarray | None = None  # (F,) step index of each frame
+    case: str | None = None  # TOML of the case that built the scene, when known
 
 
 def check_time_step(config, params, u_ref: float) -> None:
@@ -118,6 +120,8 @@ def simulate(
     save_every: int | None = None,
     progress: bool = True,
     max_regrow: int = 6,
+    resume: bool = False,
+    case: str | None = None,
 ) -> Result:
     """Run `scene` to t_end (rounded up to a whole number of output intervals).
 
@@ -126,6 +130,12 @@ def simulate(
     (default: about 50 frames). Returns a `Result` (also on disk when `out` is given).
     Raises ValueError for a time step past the stability limits and SimulationError when
     the run breaks down (the frames written so far are kept).
+
+    resume=True continues the run in `out` from its last complete frame (the scene must be
+    the one that wrote it; save_every defaults to the file's): the frames, diagnostics and
+    probes come out identical to those of an uninterrupted run. case: TOML text of the case
+    that built the scene, stored in the file so that `jaxmps run --resume` can rebuild it.
+    An interruption (KeyboardInterrupt) closes the file with status "interrupted".
     """
     config, params, state = scene.config, scene.params, scene.state
     if dt is not None:
@@ -134,27 +144,75 @@ def simulate(
     if not t_end > 0:
         raise ValueError(f"t_end must be > 0, got {t_end}")
     dt_value = float(params.dt)
+    prior = None
+    if resume:
+        if not out:
+            raise ValueError("resume=True needs out, the directory of the run to continue")
+        writer = io.Writer.reopen(os.path.join(out, "result.h5"))
+        try:
+            prior = _restart_point(writer, scene, params, save_every)
+        except BaseException:
+            writer.file.close()
+            raise
+        save_every = prior["save_every"]
     n_total = max(1, math.ceil(t_end / dt_value - 1e-9))
     if save_every is None:
         save_every = max(1, n_total // 50)
     n_frames = math.ceil(n_total / save_every)
     n_total = n_frames * save_every
 
-    writer = io.Writer(os.path.join(out, "result.h5"), scene, params) if out else None
-    frames = {"time": [], "position": [], "velocity": [], "pressure": []}
+    if out and not resume:
+        writer = io.Writer(
+            os.path.join(out, "result.h5"),
+            scene,
+            params,
+            case=case,
+            t_end=t_end,
+            save_every=save_every,
+        )
+    elif not out:
+        writer = None
+    frames = {"time": [], "step": [], "position": [], "velocity": [], "pressure": []}
 
     def record(s):
-        t = float(s.time)
+        t, step = float(s.time), int(s.step)
         pos, vel, pres = (np.asarray(a) for a in (s.position, s.velocity, s.pressure))
-        for k, v in zip(frames, (t, pos, vel, pres), strict=True):
+        for k, v in zip(frames, (t, step, pos, vel, pres), strict=True):
             frames[k].append(v)
         if writer:
-            writer.frame(t, pos, vel, pres)
+            writer.frame(
+                t, pos, vel, pres, step=step, capacity=(config.row_capacity, config.max_neighbors)
+            )
 
     diag_parts: list[dict] = []
     probe_parts: list[np.ndarray] = []
     probe_names = [p.name for p in config.probes]
-    record(state)
+    done = 0
+    if prior is None:
+        record(state)
+    else:
+        for k in frames:
+            frames[k] = list(prior["frames"][k])
+        if prior["diagnostics"] and len(prior["diagnostics"]["time"]):
+            diag_parts.append(prior["diagnostics"])
+            probe_parts.append(
+                np.stack([prior["probes"][n] for n in probe_names], axis=1)
+                if probe_names
+                else np.zeros((len(prior["diagnostics"]["time"]), 0))
+            )
+        config = config.replace(
+            row_capacity=prior["row_capacity"], max_neighbors=prior["max_neighbors"]
+        )
+        last = prior["frames"]
+        state = state.replace(
+            position=jnp.asarray(last["position"][-1]),
+            velocity=jnp.asarray(last["velocity"][-1]),
+            pressure=jnp.asarray(last["pressure"][-1]),
+            time=jnp.asarray(last["time"][-1], dtype=state.time.dtype),
+            step=jnp.asarray(last["step"][-1], dtype=state.step.dtype),
+        )
+        done = int(last["step"][-1])
+    done_before = done
     compile_time = 0.0
     run_time = 0.0
     compiled = {}
@@ -165,7 +223,6 @@ def simulate(
     t_start = clock.perf_counter()
     last_report = -math.inf
     try:
-        done = 0
         while done < n_total:
             if config not in compiled:
                 t0 = clock.perf_counter()
@@ -228,7 +285,7 @@ def simulate(
             if progress and (done >= n_total or clock.perf_counter() - last_report > 1.0):
                 last_report = clock.perf_counter()
                 elapsed = clock.perf_counter() - t_start
-                eta = elapsed / done * (n_total - done)
+                eta = elapsed / max(1, done - done_before) * (n_total - done)
                 sys.stderr.write(
                     f"\r[{scene.name}] step {done}/{n_total} t={float(state.time):.4f}s "
                     f"ETA {_format_eta(eta)} u_max={float(diag.u_max.max()):.3f} m/s "
@@ -237,7 +294,12 @@ def simulate(
                 )
                 sys.stderr.flush()
     except BaseException as exc:
-        status = f"error: {exc}" if isinstance(exc, SimulationError) else "interrupted"
+        if isinstance(exc, KeyboardInterrupt):
+            status = "interrupted"
+        elif isinstance(exc, SimulationError):
+            status = f"error: {exc}"
+        else:
+            status = f"error: {type(exc).__name__}: {exc}"
         raise
     finally:
         if progress:
@@ -284,4 +346,26 @@ def simulate(
         summary=summary,
         path=writer.path if writer else None,
         probes=probe_series,
+        steps=np.asarray(frames["step"]),
+        case=case if prior is None else prior["case"],
     )
+
+
+def _restart_point(writer, scene, params, save_every: int | None) -> dict:
+    """Truncate a result file to its last complete frame and check that `scene` (with
+    `params`) is the one that wrote it."""
+    import json
+
+    info = writer.restart()
+    if info["config"] != json.dumps(scene.config.to_dict()):
+        raise ValueError(
+            f"{writer.path} was written by a different scene configuration; resume it with the "
+            "scene that wrote it (jaxmps run --resume rebuilds it from the stored case)"
+        )
+    if info["params"] != json.dumps(params.to_dict()):
+        raise ValueError(f"{writer.path} was written with different parameters (dt, gamma, ...)")
+    if save_every is not None and save_every != info["save_every"]:
+        raise ValueError(
+            f"save_every = {save_every} differs from the run's {info['save_every']}; leave it out"
+        )
+    return info
