@@ -1,46 +1,25 @@
-"""Command line: `jaxmps run <scene> [options]`."""
+"""Command line.
+
+jaxmps run SCENE|CASE.toml [options]   run, write result.h5 (+ .xmf), figures, summary
+jaxmps run --resume DIR                continue an interrupted run
+jaxmps animate RESULT.h5               MP4 (ffmpeg) or GIF
+jaxmps plot RESULT.h5                  probe histories and summary figures
+"""
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import inspect
 import json
 import os
 import sys
 import time
 
-from jaxmps.config import Config
+from jaxmps import casefile
+from jaxmps.casefile import CONFIG_KEYS, DEFAULT_T_END, CaseError
 from jaxmps.presets import PARAM_KEYS, PRESETS
 
-DEFAULT_T_END = {
-    "dam-break": 0.3,
-    "dam-break-obstacle": 0.4,
-    "dam-break-lobovsky": 1.2,
-    "dam-break-zhou": 2.0,
-    "hydrostatic": 2.0,
-    "sloshing": 3.0,
-}
-CONFIG_KEYS = {
-    f.name
-    for f in dataclasses.fields(Config)
-    if f.name
-    not in (
-        "n_fluid",
-        "n_wall",
-        "n_dummy",
-        "l0",
-        "domain_lo",
-        "domain_hi",
-        "dummy_owner",
-        "wall_dummies",
-    )
-}
-
-
-def _scene_keys(fn) -> list[str]:
-    skip = ("options", "l0", "dt", "method")
-    return [p for p in inspect.signature(fn).parameters if p not in skip]
+__all__ = ["main", "parse_overrides", "sloshing_defaults", "CONFIG_KEYS", "DEFAULT_T_END"]
 
 
 def _scene_help() -> str:
@@ -49,10 +28,13 @@ def _scene_help() -> str:
     lines = ["scenes and their parameters (--set key=value):"]
     for name, fn in SCENES.items():
         params = inspect.signature(fn).parameters
-        keys = ", ".join(f"{k}={params[k].default}" for k in _scene_keys(fn) if k in params)
+        keys = ", ".join(f"{k}={params[k].default}" for k in casefile.scene_keys(fn) if k in params)
         lines.append(f"  {name}: {keys}")
     lines.append("  sloshing also: amplitude, period, ramp (of a sway; default A = 0.005 L at T1)")
     lines.append("  any scene: " + ", ".join(sorted(CONFIG_KEYS | set(PARAM_KEYS))))
+    lines.append("")
+    lines.append("case files: jaxmps run CASE.toml (see experiments/cases/ and the README);")
+    lines.append("restart: jaxmps run --resume DIR continues an interrupted run in DIR")
     return "\n".join(lines)
 
 
@@ -69,13 +51,9 @@ def _parse_value(text: str):
 
 
 def parse_overrides(scene_name: str, items: list[str]) -> dict:
-    """`key=value` strings -> kwargs for the scene function; unknown keys are refused."""
-    from jaxmps.scenes import SCENES
-
-    allowed = set(_scene_keys(SCENES[scene_name])) | CONFIG_KEYS | set(PARAM_KEYS)
-    allowed -= {"motion", "probes"}
-    if scene_name == "sloshing":
-        allowed |= {"amplitude", "period", "ramp"}
+    """`key=value` strings -> kwargs for the scene function; unknown keys are refused
+    (the allowed keys are `casefile.allowed_override_keys`)."""
+    allowed = casefile.allowed_override_keys(scene_name)
     out = {}
     for item in items:
         if "=" not in item:
@@ -121,58 +99,230 @@ def sloshing_defaults(overrides: dict) -> dict:
     return o
 
 
-def run(args: argparse.Namespace) -> int:
-    from jaxmps import plotting, validation
+def _is_case_file(text: str) -> bool:
+    return text.endswith(".toml")
+
+
+def case_for_args(args: argparse.Namespace) -> tuple[casefile.Case, str]:
+    """The case `jaxmps run` is asked for (a scene name with --set overrides, or a TOML case
+    file with the command-line options on top) and the name of its default output folder."""
     from jaxmps.scenes import SCENES
+
+    if _is_case_file(args.scene):
+        try:
+            case = casefile.load_case(args.scene)
+            casefile.apply_overrides(case, parse_overrides(case.scene, args.set or []))
+        except CaseError as exc:
+            raise SystemExit(f"invalid case: {exc}") from None
+        for key in ("method", "l0", "dt", "t_end"):
+            if getattr(args, key) is not None:
+                setattr(case, key, getattr(args, key))
+        name = os.path.splitext(os.path.basename(args.scene))[0]
+    else:
+        if args.scene not in SCENES:
+            raise SystemExit(
+                f"unknown scene {args.scene!r}; choose one of {', '.join(sorted(SCENES))} "
+                "or give a case file ending in .toml"
+            )
+        overrides = parse_overrides(args.scene, args.set or [])
+        if args.scene == "sloshing":
+            overrides = sloshing_defaults(overrides)
+        motion = overrides.pop("motion", None)
+        probes = overrides.pop("probes", None)
+        try:
+            case = casefile.case_from_overrides(
+                args.scene,
+                overrides,
+                method=args.method or "sun",
+                l0=args.l0,
+                dt=args.dt,
+                t_end=args.t_end,
+                motion=motion,
+                probes=probes,
+            )
+        except CaseError as exc:
+            raise SystemExit(f"invalid scene: {exc}") from None
+        name = args.scene
+    case.t_end = case.run_t_end
+    return case, name
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    """Human-readable lines: stdout normally, stderr under --json, nothing under --quiet."""
+    if not args.quiet:
+        print(text, file=sys.stderr if args.json else sys.stdout)
+
+
+def run(args: argparse.Namespace) -> int:
+    """`jaxmps run`: a scene or case file, or --resume DIR."""
+    if args.resume:
+        return resume(args)
+    if not args.scene:
+        raise SystemExit("jaxmps run needs a scene name, a case file (.toml) or --resume DIR")
+    case, name = case_for_args(args)
+    out = args.out or case.output.get("dir") or os.path.join("results", name)
+    save_every = args.save_every or case.output.get("save_every")
+    try:
+        scene = casefile.build_scene(case)
+    except CaseError as exc:
+        raise SystemExit(str(exc)) from None
+    return _execute(args, scene, case, out, save_every, resume=False)
+
+
+def resume(args: argparse.Namespace) -> int:
+    """`jaxmps run --resume DIR`: rebuild the scene from the case stored in DIR/result.h5 and
+    continue from its last complete frame."""
+    from jaxmps import io
+
+    if args.scene:
+        raise SystemExit("give either a scene / case file or --resume DIR, not both")
+    given = [k for k in ("method", "l0", "dt", "out", "save_every", "set") if getattr(args, k)]
+    if given:
+        raise SystemExit(
+            "--resume continues the run as it was set up; leave out "
+            + ", ".join("--" + k.replace("_", "-") for k in given)
+            + " (only --t-end may extend it)"
+        )
+    path = args.resume
+    if os.path.isdir(path):
+        path = os.path.join(path, "result.h5")
+    if not os.path.exists(path):
+        raise SystemExit(f"nothing to resume: {path} does not exist")
+    info = io.read_run_info(path)
+    if info["case"] is None or info["save_every"] is None:
+        raise SystemExit(
+            f"{path} holds no restart information (written by simulate() without a case, or "
+            "by an older jaxmps); run it again"
+        )
+    try:
+        case = casefile.loads_case(info["case"])
+        scene = casefile.build_scene(case)
+    except CaseError as exc:
+        raise SystemExit(f"{path}: the stored case no longer builds: {exc}") from None
+    if args.t_end is not None:
+        case.t_end = args.t_end
+    else:
+        case.t_end = info["t_end"]
+    _say(args, f"resuming {path} ({info['status']}, {info['frames']} frames)")
+    return _execute(args, scene, case, os.path.dirname(path) or ".", None, resume=True)
+
+
+def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
+    from jaxmps import io, plotting, validation
     from jaxmps.simulate import SimulationError, simulate
 
-    overrides = parse_overrides(args.scene, args.set or [])
-    if args.scene == "sloshing":
-        overrides = sloshing_defaults(overrides)
-    try:
-        scene = SCENES[args.scene](l0=args.l0, dt=args.dt, method=args.method, **overrides)
-    except ValueError as exc:
-        raise SystemExit(f"invalid scene: {exc}") from None
-    t_end = args.t_end if args.t_end is not None else DEFAULT_T_END[args.scene]
-    out = args.out or os.path.join("results", args.scene)
     os.makedirs(out, exist_ok=True)
     c = scene.config
-    if not args.quiet:
-        print(
-            f"{args.scene} ({args.method}): {c.n_fluid} fluid + {c.n_wall} wall + "
-            f"{c.n_dummy} dummy particles, "
-            f"l0 = {c.l0:.4g} m, dt = {float(scene.params.dt):.4g} s, t_end = {t_end} s"
-        )
+    t_end = case.t_end
+    _say(
+        args,
+        f"{scene.name} ({case.method}): {c.n_fluid} fluid + {c.n_wall} wall + "
+        f"{c.n_dummy} dummy particles, l0 = {c.l0:.4g} m, dt = {float(scene.params.dt):.4g} s, "
+        f"t_end = {t_end} s -> {out}",
+    )
+    h5 = os.path.join(out, "result.h5")
     t0 = time.perf_counter()
     try:
         result = simulate(
-            scene, t_end, out=out, save_every=args.save_every, progress=not args.quiet
+            scene,
+            t_end,
+            out=out,
+            save_every=save_every,
+            progress=not args.quiet,
+            resume=resume,
+            case=casefile.case_to_toml(case.resolved()),
         )
+    except KeyboardInterrupt:
+        info = io.read_run_info(h5)
+        print(
+            f"interrupted: {info['frames']} frames (to t = {info['last_time']:.4g} s) are kept "
+            f"in {h5}; continue with: jaxmps run --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     except (SimulationError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     wall = time.perf_counter() - t0
     summary = dict(
-        result.summary, scene=args.scene, wall_time_s=wall, t_end=float(result.times[-1])
+        result.summary,
+        scene=scene.name,
+        method=case.method,
+        wall_time_s=wall,
+        t_end=float(result.times[-1]),
+        frames=len(result.times),
+        resumed=resume,
     )
-    files = {"result": os.path.join(out, "result.h5")}
-    files["snapshots"] = plotting.snapshots(result, os.path.join(out, "snapshots.png"))
-    if args.scene == "dam-break":
+    if scene.name == "dam-break":
         err = validation.dam_break_errors(result)
-        files["front"] = plotting.front_plot(
-            [(f"jaxmps l0={c.l0:.4g}", err)],
-            validation.martin_moyce(),
-            os.path.join(out, "front.png"),
-        )
         summary["front_vs_martin_moyce"] = {k: v for k, v in err.items() if k not in ("T", "Z")}
-    elif args.scene == "hydrostatic":
+    elif scene.name == "hydrostatic":
         summary["hydrostatic"] = validation.hydrostatic_errors(result)
-    if result.probes:
-        files["probes"] = plotting.probe_plot(result, os.path.join(out, "probes.png"))
+    reference, problems = casefile.experiment_references(case)
+    for p in problems:
+        print(f"warning: {p}", file=sys.stderr)
+    files = {"result": h5, "paraview": os.path.join(out, "result.xmf")}
+    files.update(plotting.summary_figures(result, out, reference))
     summary["files"] = files
-    with open(os.path.join(out, "summary.json"), "w") as f:
+    summary_path = os.path.join(out, "summary.json")
+    with open(summary_path, "w") as f:
         json.dump(summary, f, indent=2)
-    print(json.dumps(summary, indent=2) if not args.quiet else os.path.join(out, "summary.json"))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif args.quiet:
+        print(summary_path)
+    else:
+        print(
+            f"{summary['steps']} steps in {wall:.1f} s "
+            f"({summary['time_per_step_s'] * 1e3:.2f} ms/step, "
+            f"mean CG {summary['mean_cg_iterations']:.1f} it); wrote "
+            + ", ".join(files.values())
+            + f"; summary: {summary_path}"
+        )
+    return 0
+
+
+def _result_path(path: str) -> str:
+    if os.path.isdir(path):
+        path = os.path.join(path, "result.h5")
+    if not os.path.exists(path):
+        raise SystemExit(f"no result file at {path}")
+    return path
+
+
+def animate_command(args: argparse.Namespace) -> int:
+    """`jaxmps animate RESULT`: an MP4 (ffmpeg) or GIF of the particles."""
+    from jaxmps import io
+    from jaxmps.animate import animate
+
+    result = io.load(_result_path(args.result))
+    try:
+        path = animate(result, args.out, fps=args.fps, stride=args.stride)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    print(path)
+    return 0
+
+
+def plot_command(args: argparse.Namespace) -> int:
+    """`jaxmps plot RESULT`: snapshots, diagnostics, probe histories with the case's
+    experiment records, and the dam-break front."""
+    from jaxmps import io, plotting
+
+    path = _result_path(args.result)
+    result = io.load(path)
+    reference = None
+    if result.case:
+        try:
+            reference, problems = casefile.experiment_references(casefile.loads_case(result.case))
+        except CaseError as exc:
+            problems = [f"the stored case does not parse ({exc}); no experiment overlay"]
+        for p in problems:
+            print(f"warning: {p}", file=sys.stderr)
+    out = args.out or os.path.dirname(path) or "."
+    files = plotting.summary_figures(result, out, reference)
+    for f in files.values():
+        print(f)
     return 0
 
 
@@ -187,16 +337,34 @@ def main(argv: list[str] | None = None) -> int:
         epilog=_scene_help(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scene", choices=sorted(SCENES))
-    p.add_argument("--method", choices=sorted(PRESETS), default="sun", help="method preset")
+    p.add_argument(
+        "scene",
+        nargs="?",
+        help="a scene (" + ", ".join(sorted(SCENES)) + ") or a case file CASE.toml",
+    )
+    p.add_argument("--method", choices=sorted(PRESETS), default=None, help="preset (sun)")
     p.add_argument("--l0", type=float, default=None, help="particle spacing [m]")
     p.add_argument("--t-end", type=float, default=None, help="simulated time [s]")
     p.add_argument("--dt", type=float, default=None, help="time step [s] (default: Courant)")
     p.add_argument("--out", default=None, help="output directory (default results/<scene>)")
     p.add_argument("--save-every", type=int, default=None, help="steps between frames")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
+    p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
     p.set_defaults(func=run)
+
+    a = sub.add_parser("animate", help="MP4 (ffmpeg) or GIF of a result, coloured by pressure")
+    a.add_argument("result", help="result.h5 or its directory")
+    a.add_argument("--out", default=None, help="output .mp4 or .gif (default: next to it)")
+    a.add_argument("--fps", type=int, default=10, help="frames per second (10)")
+    a.add_argument("--stride", type=int, default=1, help="use every n-th frame (1)")
+    a.set_defaults(func=animate_command)
+
+    q = sub.add_parser("plot", help="snapshots, diagnostics and probe histories of a result")
+    q.add_argument("result", help="result.h5 or its directory")
+    q.add_argument("--out", default=None, help="output directory (default: the result's)")
+    q.set_defaults(func=plot_command)
     args = parser.parse_args(argv)
     return args.func(args)
 

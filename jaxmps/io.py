@@ -193,16 +193,18 @@ class Writer:
 
 def read_run_info(path: str | os.PathLike) -> dict:
     """The restart attributes of a result file: case (TOML or None), t_end, save_every,
-    status, scene."""
+    status, scene, frames (complete frames) and last_time (of the last complete frame)."""
     with h5py.File(path, "r") as f:
         a = f.attrs
+        n = int(a.get("frames", f["frames/time"].shape[0]))
         return dict(
+            last_time=float(f["frames/time"][n - 1]) if n else float("nan"),
             case=str(a["case"]) if "case" in a else None,
             t_end=float(a["t_end"]) if "t_end" in a else None,
             save_every=int(a["save_every"]) if "save_every" in a else None,
             status=str(a["status"]),
             scene=str(a["scene"]),
-            frames=int(a.get("frames", f["frames/time"].shape[0])),
+            frames=n,
         )
 
 

@@ -105,3 +105,49 @@ def probe_plot(result, path: str, reference: dict | None = None) -> str:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def diagnostics_plot(result, path: str) -> str:
+    """Per-step diagnostics against time: u_max, Courant number, CG iterations."""
+    d = result.diagnostics
+    panels = [
+        ("u_max", "u_max [m/s]"),
+        ("courant", "Courant number"),
+        ("cg_iterations", "CG iterations"),
+    ]
+    panels = [(k, label) for k, label in panels if k in d and len(d[k])]
+    fig, axes = plt.subplots(max(1, len(panels)), 1, figsize=(7, 1.9 * max(1, len(panels))))
+    axes = np.atleast_1d(axes)
+    for ax, (key, label) in zip(axes, panels, strict=False):
+        ax.plot(d["time"], d[key], lw=0.8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def summary_figures(result, out: str, reference: dict | None = None) -> dict[str, str]:
+    """The figures of a run in directory `out`: snapshots, diagnostics, probe histories (with
+    `reference` records overlaid, see probe_plot) and, for the Martin & Moyce dam break, the
+    surge front. Returns {figure name: path}."""
+    import os
+
+    from jaxmps import validation
+
+    os.makedirs(out, exist_ok=True)
+    files = {"snapshots": snapshots(result, os.path.join(out, "snapshots.png"))}
+    if result.diagnostics:
+        files["diagnostics"] = diagnostics_plot(result, os.path.join(out, "diagnostics.png"))
+    if result.scene == "dam-break" and len(result.times) >= 3:
+        err = validation.dam_break_errors(result)
+        files["front"] = front_plot(
+            [(f"jaxmps l0={result.config['l0']:.4g}", err)],
+            validation.martin_moyce(),
+            os.path.join(out, "front.png"),
+        )
+    if result.probes:
+        files["probes"] = probe_plot(result, os.path.join(out, "probes.png"), reference)
+    return files

@@ -220,7 +220,6 @@ def simulate(
     cg_warned = False
     courant_warned = False
     status = "complete"
-    t_start = clock.perf_counter()
     last_report = -math.inf
     try:
         while done < n_total:
@@ -284,8 +283,8 @@ def simulate(
             record(state)
             if progress and (done >= n_total or clock.perf_counter() - last_report > 1.0):
                 last_report = clock.perf_counter()
-                elapsed = clock.perf_counter() - t_start
-                eta = elapsed / max(1, done - done_before) * (n_total - done)
+                # run time only: the first chunk's compilation would inflate the estimate
+                eta = run_time / max(1, done - done_before) * (n_total - done)
                 sys.stderr.write(
                     f"\r[{scene.name}] step {done}/{n_total} t={float(state.time):.4f}s "
                     f"ETA {_format_eta(eta)} u_max={float(diag.u_max.max()):.3f} m/s "
