@@ -94,8 +94,8 @@ def animate(
             ax.axvline(p["x"], color="red", ls="--", lw=0.7)
             ax.annotate(p["name"], (p["x"], hi[1]), fontsize=6, color="red")
     fig.colorbar(sc, ax=ax, label="pressure [Pa]", shrink=0.7)
-    stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
-    ax.set_title(f"{result.scene}", fontsize=9)
+    stamp = ax.text(1.0, 1.01, "", transform=ax.transAxes, ha="right", va="bottom", fontsize=9)
+    ax.set_title(result.scene, fontsize=9, loc="left")
 
     def draw(k):
         sc.set_offsets(result.positions[k, solid])

@@ -26,7 +26,9 @@
     save_every = 20
     [[experiment]]               # measured records to overlay on `jaxmps plot`
     file = "../data/zhou_1999_p2.csv"   # relative to this case file
-    probe = "P2"
+    probe = "P2"                 # the probe it is drawn with
+    time_offset = 3.29           # plotted at t * time_scale - time_offset,
+    value_scale = 1.0            # v * value_scale + value_offset
 
 A scene without keywords may be named at the top instead: scene = "dam-break" (TOML allows
 a key or a table of one name, not both). Unknown keys and values of the wrong type are
@@ -82,7 +84,15 @@ MOTION_FIELDS = {
 }
 PROBE_FIELDS = {"pressure": ("name", "x", "y", "radius"), "level": ("name", "x", "width")}
 OUTPUT_KEYS = ("dir", "save_every")
-EXPERIMENT_KEYS = ("file", "probe", "label", "time_scale", "value_scale", "time_offset")
+EXPERIMENT_KEYS = (
+    "file",
+    "probe",
+    "label",
+    "time_scale",
+    "time_offset",
+    "value_scale",
+    "value_offset",
+)
 
 
 class CaseError(ValueError):
@@ -342,7 +352,7 @@ def _parse_experiment(value) -> list:
                 raise CaseError(f"{where} needs {key} = a string")
         if "label" in e and not isinstance(e["label"], str):
             raise CaseError(f"{where} label must be a string")
-        for key in ("time_scale", "value_scale", "time_offset"):
+        for key in ("time_scale", "time_offset", "value_scale", "value_offset"):
             if key in e:
                 _check_number(where, key, e[key])
         out.append(dict(e))
@@ -570,8 +580,9 @@ def experiment_references(case: Case) -> tuple[dict, list[str]]:
     """{probe: (time, value, label)} of the case's [[experiment]] records (for
     plotting.probe_plot) and a list of warnings for files that could not be read.
 
-    A record's time is t * time_scale - time_offset and its value v * value_scale: that
-    brings dimensionless or offset data onto the run's seconds and SI units."""
+    A record's time is t * time_scale - time_offset and its value v * value_scale +
+    value_offset: that brings dimensionless or offset data onto the run's seconds and SI
+    units (e.g. an elevation onto a level gauge's depth)."""
     refs, problems = {}, []
     for e in case.experiment:
         path = case.experiment_path(e)
@@ -581,6 +592,6 @@ def experiment_references(case: Case) -> tuple[dict, list[str]]:
             problems.append(f"experiment file {path!r} skipped: {exc}")
             continue
         t = data[:, 0] * e.get("time_scale", 1.0) - e.get("time_offset", 0.0)
-        v = data[:, 1] * e.get("value_scale", 1.0)
+        v = data[:, 1] * e.get("value_scale", 1.0) + e.get("value_offset", 0.0)
         refs[e["probe"]] = (t, v, e.get("label", os.path.basename(path)))
     return refs, problems

@@ -32,3 +32,52 @@ def fluid_only_config(x, l0: float, **overrides):
 @pytest.fixture(scope="session")
 def jit_step():
     return jax.jit(jaxmps.step, static_argnums=0)
+
+
+# A scene small enough to compile and run in seconds, shared by the case-file, restart and
+# output tests (the same Config and save_every, so its compiled chunk is reused in-process).
+TINY_CASE = """\
+description = "tiny tank at rest for tests"
+method = "sun"
+l0 = 0.02
+t_end = {t_end}
+
+[scene]
+name = "hydrostatic"
+width = 0.1
+depth = 0.1
+
+[[probes]]
+type = "pressure"
+name = "p_bottom"
+x = 0.05
+y = 0.0
+
+[[probes]]
+type = "level"
+name = "h_mid"
+x = 0.05
+
+[output]
+save_every = 2
+
+[[experiment]]
+file = "record.csv"
+probe = "p_bottom"
+label = "a record"
+time_scale = 2.0
+value_scale = 1000.0
+"""
+
+
+@pytest.fixture
+def tiny_case(tmp_path):
+    """Write the tiny case (t_end = 5 steps of 2) and a record next to it; returns its path."""
+
+    def write(t_end: float = 0.02, name: str = "tiny.toml"):
+        (tmp_path / "record.csv").write_text("# a fake record\nt,p\n0.0,0.5\n0.01,1.0\n")
+        path = tmp_path / name
+        path.write_text(TINY_CASE.format(t_end=t_end))
+        return path
+
+    return write
