@@ -19,6 +19,8 @@ from jaxmps import casefile
 from jaxmps.casefile import CONFIG_KEYS, DEFAULT_T_END, CaseError
 from jaxmps.presets import PARAM_KEYS, PRESETS
 
+INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT)
+
 __all__ = ["main", "parse_overrides", "sloshing_defaults", "CONFIG_KEYS", "DEFAULT_T_END"]
 
 
@@ -239,7 +241,7 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
             f"in {h5}; continue with: jaxmps run --resume {out}",
             file=sys.stderr,
         )
-        return 130
+        return INTERRUPTED
     except (SimulationError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -366,7 +368,14 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("--out", default=None, help="output directory (default: the result's)")
     q.set_defaults(func=plot_command)
     args = parser.parse_args(argv)
-    return args.func(args)
+    rc = args.func(args)
+    if rc == INTERRUPTED and argv is None:
+        # Ctrl-C: the result file is closed by now. Interrupting XLA (in a compilation, say)
+        # can leave it in a state that crashes at interpreter teardown, so leave directly.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc
 
 
 if __name__ == "__main__":
