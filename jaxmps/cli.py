@@ -33,7 +33,7 @@ def _scene_help() -> str:
         keys = ", ".join(f"{k}={params[k].default}" for k in casefile.scene_keys(fn) if k in params)
         lines.append(f"  {name}: {keys}")
     lines.append("  sloshing also: amplitude, period, ramp (of a sway; default A = 0.005 L at T1)")
-    lines.append("  any scene: " + ", ".join(sorted(CONFIG_KEYS | set(PARAM_KEYS))))
+    lines.append("  any scene: " + ", ".join(sorted((CONFIG_KEYS - {"probes"}) | set(PARAM_KEYS))))
     lines.append("")
     lines.append("case files: jaxmps run CASE.toml (see experiments/cases/ and the README);")
     lines.append("restart: jaxmps run --resume DIR continues an interrupted run in DIR")
