@@ -26,8 +26,8 @@ it does not fire in a tank at rest, which is what the check below uses).
 The check: 10 steps from the scene's state at rest, against `jaxmps.rollout.run_steps`
 (classic, collision off) on the same particles: the relative L2 difference of the pressures,
 and the bottom fluid row's mean pressure over rho g H (the pressure builds up from the first
-steps, p = 0 after the first one, so it is still a fraction of rho g H, the same in both codes). Timing: median per step over
-`--steps` steps, neighbour search included.
+steps, p = 0 after the first one, so it is still a fraction of rho g H, the same in both
+codes). Timing: median per step over `--steps` steps, neighbour search included.
 """
 
 from __future__ import annotations
