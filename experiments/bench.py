@@ -476,6 +476,7 @@ def main() -> None:
     for size in sizes:
         for method in args.methods:
             row, _ = bench_forward(size, method, args.steps, args.repeats, bw)
+            row["s_per_T"] = row["s_per_sim_s"] * math.sqrt(2 * A / 9.81)
             forward.append(row)
             print(row, flush=True)
     write_table(f"bench{tag}_forward", forward)
@@ -509,7 +510,7 @@ def main() -> None:
             p["ms_per_step"] = 1e3 * p["run_s"] / p["steps"]
             p["ps_per_s"] = p["fluid"] * p["steps"] / p["run_s"]
             p["ps_per_s_all"] = p["particles"] * p["steps"] / p["run_s"]
-            if p.get("t_end"):
+            if p.get("t_end") and p["t_end"] > 1e-3:  # a collapsed adaptive step: no time
                 p["dt_ms"] = 1e3 * p["t_end"] / p["steps"]
                 p["s_per_sim_s"] = p["run_s"] / p["t_end"]
                 # the same geometry (column a x 2a, a = 1 m here): cost per unit of t sqrt(g/2a)
@@ -521,9 +522,6 @@ def main() -> None:
                 p["jaxmps_ratio_ps"] = r["ps_per_s"] / p["ps_per_s"]
                 p["jaxmps_ratio_ps_all"] = r["ps_per_s_all"] / p["ps_per_s_all"]
                 p["jaxmps_ratio_per_T"] = p["s_per_T"] / r["s_per_T"] if "s_per_T" in p else ""
-    for r in forward:
-        r["s_per_T"] = r["s_per_sim_s"] * math.sqrt(2 * A / 9.81)
-    write_table(f"bench{tag}_forward", forward)
     write_table(f"bench{tag}_peers", [{k: v for k, v in p.items() if k != "args"} for p in peers])
 
     with open(os.path.join(RESULTS, f"bench{tag}.json"), "w") as f:
