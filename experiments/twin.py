@@ -2,14 +2,17 @@
 
     python experiments/twin.py [--case sway shifting] [--iterations 40]
 
-sway: tank 0.4 x 0.2 m (l0 = 0.02 m, sun preset) swayed by Sway(A = 0.01 m, omega = 6 rad/s)
-for 1.2 s; the 'measurement' is the pressure at both walls (y = 0.05 m) from the true motion.
+sway: tank 0.4 x 0.2 m (l0 = 0.02 m, classic preset) swayed by Sway(A = 0.01 m, omega = 6 rad/s)
+for 0.6 s; the 'measurement' is the pressure at both walls (y = 0.05 m) from the true motion.
 Fit A and omega from A0 = 0.006 m (-40 %) and omega0 = 7.8 rad/s (+30 %).
-shifting: dam break (a = 0.146 m, l0 = a/10, sun) for 0.3 s, pressure at the foot of both
+shifting: dam break (a = 0.146 m, l0 = a/10, sun) for 0.2 s, pressure at the foot of both
 walls, true shifting coefficient C = 0.01; fit C from C0 = 0.015 (+50 %).
 Each case runs without noise and with Gaussian noise of 5 % of the record's standard
 deviation added (seed 0). Adam on the bounded (sigmoid) reparametrisation with a learning
 rate halving every 10 iterations; the result is the iterate of lowest loss. Reports the
+relative error of each fitted parameter. (Why classic for the sway twin and short windows:
+with the sun preset the gradient of a sloshing rollout grows by orders of magnitude after
+~300 steps; see experiments/gradient_length.py.) Reports the
 relative error of each fitted parameter, the final loss and the time per iteration. Writes
 experiments/results/twin.{md,csv} and twin_<case>.png (loss and parameter histories).
 """
@@ -64,7 +67,7 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     for name in args.case:
-        scene, t_end, truth, start, bounds = CASES[name]()
+        scene, t_end, truth, start, bounds, start_values = CASES[name]()
         n_steps = int(round(t_end / float(scene.params.dt)))
         scene = jaxmps.fit_capacities(scene, n_steps, params=start)
         scene = jaxmps.fit_capacities(scene, n_steps)
@@ -95,7 +98,7 @@ def main() -> None:
             row = dict(case=name, noise=noise, particles=scene.config.n_total, steps=n_steps)
             for k, v in truth.items():
                 row[f"{k} true"] = v
-                row[f"{k} start"] = float(np.asarray(jaxmps.calibrate._get(start, k)))
+                row[f"{k} start"] = start_values[k]
                 row[f"{k} fitted"] = fit.values[k]
                 row[f"{k} rel_err"] = abs(fit.values[k] - v) / abs(v)
             best = min(fit.history, key=lambda h: h["loss"])

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -71,6 +72,26 @@ def moving_average(x: jnp.ndarray, width: int) -> jnp.ndarray:
     return jnp.convolve(x, kernel, mode="same") / jnp.convolve(jnp.ones_like(x), kernel, "same")
 
 
+def simulated_at(diag, column: int, t, offset=0.0, smooth: float | None = None, dt=None):
+    """The simulated history of probe `column` (optionally moving-averaged over `smooth`
+    seconds) linearly interpolated at the record times t + offset."""
+    history = diag.probes[:, column]
+    if smooth:
+        history = moving_average(history, max(1, round(smooth / float(dt))))
+    return jnp.interp(t + offset, diag.time, history)
+
+
+def set_values(params0: Params, values: dict) -> Params:
+    """params0 with the fitted values ({path: value}; "time_offset" is not a Params field)
+    set, each in the dtype of the leaf it replaces."""
+    params = params0
+    for k, val in values.items():
+        if k != "time_offset":
+            dtype = jnp.asarray(_get(params0, k)).dtype
+            params = _set(params, k, jnp.asarray(val, dtype=dtype))
+    return params
+
+
 def _to_unit(value, lo, hi):
     u = np.clip((value - lo) / (hi - lo), 1e-6, 1 - 1e-6)
     return float(np.log(u / (1 - u)))
@@ -87,7 +108,7 @@ def calibrate(
     optimizer=None,
     checkpoint: int | None = None,
     smooth: float | None = None,
-    progress: bool = True,
+    progress=True,
     out: str | None = None,
 ) -> CalibrationResult:
     """Fit the parameters named in `fit` ({path: (lo, hi)}) so that the scene's probes match
@@ -126,21 +147,12 @@ def calibrate(
 
     def loss_fn(z):
         v = values_of(z)
-        params = params0
-        for k, val in v.items():
-            if k != "time_offset":
-                params = _set(
-                    params, k, jnp.asarray(val, dtype=jnp.asarray(_get(params0, k)).dtype)
-                )
+        params = set_values(params0, v)
         _, diag = rollout(scene, n_steps, params=params, checkpoint=checkpoint)
-        t_sim = diag.time
         offset = v.get("time_offset", 0.0)
         total = 0.0
         for name, (t, y) in data.items():
-            history = diag.probes[:, names.index(name)]
-            if smooth:
-                history = moving_average(history, max(1, round(smooth / dt)))
-            sim = jnp.interp(t + offset, t_sim, history)
+            sim = simulated_at(diag, names.index(name), t, offset, smooth, dt)
             total = total + jnp.mean(((sim - y) / scales[name]) ** 2)
         return total / len(data), diag.flags
 
@@ -162,7 +174,12 @@ def calibrate(
         history.append(entry)
         if progress:
             shown = " ".join(f"{k}={entry[k]:.5g}" for k in bounds)
-            print(f"[calibrate] it {it:3d} loss={entry['loss']:.5g} |grad|={gnorm:.3g} {shown}")
+            stream = progress if hasattr(progress, "write") else sys.stdout
+            print(
+                f"[calibrate] it {it:3d} loss={entry['loss']:.5g} |grad|={gnorm:.3g} {shown}",
+                file=stream,
+                flush=True,
+            )
         if int(np.bitwise_or.reduce(np.asarray(flags))) & ~32:
             raise CalibrationError(
                 f"iteration {it}: the rollout raised error flags {int(np.max(flags))} "
@@ -178,12 +195,8 @@ def calibrate(
         z = optax.apply_updates(z, updates)
     best = min(history, key=lambda h: h["loss"])
     final = {k: best[k] for k in bounds}
-    params = params0
-    for k, val in final.items():
-        if k != "time_offset":
-            params = _set(params, k, jnp.asarray(val, dtype=jnp.asarray(_get(params0, k)).dtype))
     result = CalibrationResult(
-        params,
+        set_values(params0, final),
         {k: float(v) for k, v in final.items()},
         history,
         float(final.get("time_offset", 0.0)),

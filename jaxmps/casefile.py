@@ -474,6 +474,32 @@ def apply_overrides(case: Case, overrides: dict) -> None:
             case.scene_kwargs[key] = _check_number("", key, value)
 
 
+def apply_fitted(case: Case, values: dict) -> Case:
+    """A copy of the case with calibrated values: "gamma" / "shift_coefficient" into
+    [params], "motion.<field>" into [motion], and "time_offset" (simulation time of a record
+    time t is t + offset) folded into every [[experiment]] entry's time_offset."""
+    new = dataclasses.replace(
+        case,
+        params=dict(case.params),
+        motion=None if case.motion is None else dict(case.motion),
+        experiment=[dict(e) for e in case.experiment],
+    )
+    for key, value in values.items():
+        if key == "time_offset":
+            for e in new.experiment:
+                e["time_offset"] = e.get("time_offset", 0.0) - float(value)
+        elif key.startswith("motion."):
+            if new.motion is None:
+                raise CaseError(f"{key!r} was fitted but the case has no [motion]")
+            field_name = key.split(".", 1)[1]
+            if field_name == "omega":
+                new.motion.pop("period", None)
+            new.motion[field_name] = float(value)
+        else:
+            new.params[key] = float(value)
+    return new
+
+
 def motion_table(motion) -> dict | None:
     """A [motion] table from a Sway/Heave/Pitch object."""
     from jaxmps.motion import Heave, Pitch, Sway

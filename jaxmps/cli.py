@@ -328,6 +328,152 @@ def plot_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_fit(items: list[str]) -> dict:
+    """--fit KEY=LO:HI -> {KEY: (LO, HI)}."""
+    fit = {}
+    for item in items:
+        key, sep, rng = item.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        try:
+            if not (sep and sep2):
+                raise ValueError
+            fit[key.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise SystemExit(
+                f"--fit expects KEY=LO:HI (e.g. shift_coefficient=0.001:0.05), got {item!r}"
+            ) from None
+    return fit
+
+
+def calibrate_command(args: argparse.Namespace) -> int:
+    """`jaxmps calibrate CASE --fit KEY=LO:HI`: fit parameters to the case's experiment
+    records (its [[experiment]] entries) by gradient descent through the rollout; write the
+    history, the errors of every probe with a record before and after (those not fitted are
+    a check), a figure and the case with the fitted values."""
+    import math
+
+    import numpy as np
+    import optax
+
+    from jaxmps import plotting
+    from jaxmps.calibrate import CalibrationError, calibrate, simulated_at
+    from jaxmps.rollout import fit_capacities, rollout
+
+    case, name = case_for_args(args)
+    fit = _parse_fit(args.fit or [])
+    if not fit:
+        raise SystemExit(
+            "nothing to fit: give --fit KEY=LO:HI (e.g. --fit shift_coefficient=0.001:0.05)"
+        )
+    try:
+        scene = casefile.build_scene(case)
+    except CaseError as exc:
+        raise SystemExit(str(exc)) from None
+    refs, problems = casefile.experiment_references(case)
+    for p in problems:
+        print(f"warning: {p}", file=sys.stderr)
+    names = [p.name for p in scene.config.probes]
+    refs = {k: v for k, v in refs.items() if k in names}
+    chosen = args.probe or list(refs)
+    missing = [k for k in chosen if k not in refs]
+    if missing or not chosen:
+        raise SystemExit(
+            f"no measured record for probe(s) {missing or chosen}; the case has records for "
+            f"{sorted(refs) or 'none'} (add [[experiment]] entries naming a probe)"
+        )
+    t_end = case.t_end
+    dt = float(scene.params.dt)
+    window = {
+        k: (t >= args.t_from) & (t <= t_end - max(fit.get("time_offset", (0, 0))[1], 0))
+        for k, (t, _, _) in refs.items()
+    }
+    records = {k: (refs[k][0][window[k]], refs[k][1][window[k]]) for k in refs}
+    n_steps = math.ceil(t_end / dt)
+    checkpoint = args.checkpoint
+    if checkpoint is None:
+        checkpoint = max(1, round(math.sqrt(n_steps)))
+    n_steps = math.ceil(n_steps / checkpoint) * checkpoint
+    out = args.out or os.path.join("results", f"{name}-calibration")
+    os.makedirs(out, exist_ok=True)
+    _say(args, f"sizing capacities from a forward pass of {n_steps} steps ...")
+    scene = fit_capacities(scene, n_steps)
+    _say(args, f"fitting {', '.join(fit)} to {', '.join(chosen)} over {n_steps} steps")
+    try:
+        result = calibrate(
+            scene,
+            {k: records[k] for k in chosen},
+            fit,
+            n_steps=n_steps,
+            steps=args.iterations,
+            optimizer=optax.adam(args.lr),
+            checkpoint=checkpoint,
+            smooth=args.smooth,
+            progress=False if args.quiet else (sys.stderr if args.json else True),
+            out=os.path.join(out, "history.json"),
+        )
+    except CalibrationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    offsets = {
+        "before": 0.5 * sum(fit["time_offset"]) if "time_offset" in fit else 0.0,
+        "after": result.time_offset,
+    }
+    runs = {"before": scene.params, "after": result.params}
+    errors, curves = {}, {k: {"data": records[k]} for k in records}
+    for label, params in runs.items():
+        _, diag = rollout(scene, n_steps, params=params, checkpoint=checkpoint)
+        for k, (t, y) in records.items():
+            col = names.index(k)
+            sim = np.asarray(simulated_at(diag, col, t, offsets[label], args.smooth, dt))
+            rms = float(np.sqrt(np.mean((sim - y) ** 2)))
+            errors.setdefault(k, {"fitted": k in chosen})[f"rms_{label}"] = rms
+            errors[k][f"rms_{label}_over_std"] = rms / (float(np.std(y)) or 1.0)
+            curves[k][label] = (
+                np.asarray(diag.time) - offsets[label],
+                np.asarray(diag.probes[:, col]),
+            )
+    fitted_case = casefile.apply_fitted(case, result.values)
+    files = {
+        "history": os.path.join(out, "history.json"),
+        "figure": plotting.calibration_plot(
+            result.history, curves, os.path.join(out, "calibration.png")
+        ),
+        "case": casefile.write_case(fitted_case, os.path.join(out, "fitted.toml")),
+    }
+    summary = dict(
+        values=result.values,
+        start={k: result.history[0][k] for k in fit},
+        loss_start=result.history[0]["loss"],
+        loss_best=min(h["loss"] for h in result.history),
+        iterations=len(result.history) - 1,
+        seconds=sum(h["seconds"] for h in result.history),
+        n_steps=n_steps,
+        checkpoint=checkpoint,
+        errors=errors,
+        files=files,
+    )
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        for k, e in errors.items():
+            tag = "fitted" if e["fitted"] else "check "
+            _say(
+                args,
+                f"{tag} {k}: RMS {e['rms_before']:.4g} -> {e['rms_after']:.4g} "
+                f"({e['rms_before_over_std']:.3f} -> {e['rms_after_over_std']:.3f} of the "
+                "record's std)",
+            )
+        _say(
+            args,
+            "fitted "
+            + ", ".join(f"{k} = {v:.6g}" for k, v in result.values.items())
+            + f"; wrote {', '.join(files.values())}",
+        )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="jaxmps", description="2D MPS free-surface flow on JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -367,6 +513,33 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("result", help="result.h5 or its directory")
     q.add_argument("--out", default=None, help="output directory (default: the result's)")
     q.set_defaults(func=plot_command)
+
+    c = sub.add_parser(
+        "calibrate",
+        help="fit parameters to a case's measured records by gradient",
+        description="Fit Params (gamma, shift_coefficient, motion.amplitude, motion.omega, "
+        "motion.phase, ...) and a time_offset to the [[experiment]] records of a case file, "
+        "by Adam through the differentiable rollout.",
+    )
+    c.add_argument("scene", help="a case file CASE.toml with [[experiment]] records (or a scene)")
+    c.add_argument("--fit", action="append", metavar="KEY=LO:HI", help="a parameter and its bounds")
+    c.add_argument("--probe", action="append", help="fit to this probe's record (default: all)")
+    c.add_argument("--method", choices=sorted(PRESETS), default=None, help="preset")
+    c.add_argument("--l0", type=float, default=None, help="particle spacing [m]")
+    c.add_argument("--dt", type=float, default=None, help="time step [s]")
+    c.add_argument("--t-end", type=float, default=None, help="end of the fitted window [s]")
+    c.add_argument("--t-from", type=float, default=0.0, help="start of the fitted window [s]")
+    c.add_argument("--iterations", type=int, default=20, help="optimizer iterations (20)")
+    c.add_argument("--lr", type=float, default=0.1, help="Adam learning rate on the logit (0.1)")
+    c.add_argument(
+        "--smooth", type=float, default=None, help="moving average of the simulation [s]"
+    )
+    c.add_argument("--checkpoint", type=int, default=None, help="steps per checkpoint (sqrt)")
+    c.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
+    c.add_argument("--out", default=None, help="output directory")
+    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
+    c.set_defaults(func=calibrate_command)
     args = parser.parse_args(argv)
     rc = args.func(args)
     if rc == INTERRUPTED and argv is None:

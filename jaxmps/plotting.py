@@ -151,3 +151,37 @@ def summary_figures(result, out: str, reference: dict | None = None) -> dict[str
     if result.probes:
         files["probes"] = probe_plot(result, os.path.join(out, "probes.png"), reference)
     return files
+
+
+def calibration_plot(
+    history: list[dict],
+    curves: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]],
+    path: str,
+) -> str:
+    """Loss and fitted parameters per iteration (top), and for every probe the measured
+    record with the simulated history before and after calibration (one panel each).
+    curves: probe -> {"data" | "before" | "after": (t, value)}."""
+    fitted = [k for k in history[0] if k not in ("iteration", "loss", "grad_norm", "seconds")]
+    n = len(curves)
+    fig, axes = plt.subplots(1 + n, 1, figsize=(7, 2.4 * (1 + n)), squeeze=False)
+    ax = axes[0, 0]
+    it = [h["iteration"] for h in history]
+    ax.semilogy(it, [h["loss"] for h in history], "k.-", label="loss")
+    ax.set(xlabel="iteration", ylabel="loss")
+    twin = ax.twinx()
+    for k in fitted:
+        v = np.asarray([h[k] for h in history])
+        twin.plot(it, v / (abs(v[0]) or 1.0), lw=0.8, label=f"{k} / start")
+    twin.legend(fontsize=7, loc="upper right")
+    for ax, (name, c) in zip(axes[1:, 0], curves.items(), strict=True):
+        if "data" in c:
+            ax.plot(*c["data"], "k.", ms=2, label="measured")
+        for key, style in (("before", ":"), ("after", "-")):
+            if key in c:
+                ax.plot(*c[key], style, lw=0.9, label=f"jaxmps {key}")
+        ax.set(xlabel="t [s]", ylabel=name)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
