@@ -40,11 +40,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 def sway_case():
     probes = [PressureProbe("p_left", 0.0, 0.05), PressureProbe("p_right", 0.4, 0.05)]
-    scene = scenes.sloshing(length=0.4, depth=0.2, l0=0.02, motion=Sway(0.01, 6.0), probes=probes)
+    scene = scenes.sloshing(
+        length=0.4, depth=0.2, l0=0.02, motion=Sway(0.01, 6.0), probes=probes, method="classic"
+    )
     truth = {"motion.amplitude": 0.01, "motion.omega": 6.0}
     start = scene.params.replace(motion=as_motion_arrays(Sway(0.006, 7.8), "float64"))
     bounds = {"motion.amplitude": (0.001, 0.03), "motion.omega": (3.0, 10.0)}
-    return scene, 1.2, truth, start, bounds
+    return scene, 0.6, truth, start, bounds, {"motion.amplitude": 0.006, "motion.omega": 7.8}
 
 
 def shifting_case():
@@ -54,7 +56,7 @@ def shifting_case():
     truth = {"shift_coefficient": 0.01}
     start = scene.params.replace(shift_coefficient=np.asarray(0.015))
     bounds = {"shift_coefficient": (0.001, 0.05)}
-    return scene, 0.3, truth, start, bounds
+    return scene, 0.2, truth, start, bounds, {"shift_coefficient": 0.015}
 
 
 CASES = {"sway": sway_case, "shifting": shifting_case}

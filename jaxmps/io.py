@@ -8,7 +8,7 @@ Layout:
     /frames/velocity           (F, N, 2)     m/s
     /frames/pressure           (F, N)        Pa
     /diagnostics/<name>        (S,)          one entry per step (time, u_max, courant,
-                                             cg_iterations, cg_residual, n_surface,
+                                             cg_iterations, cg_residual, n_surface, density_max,
                                              max_neighbors, max_row, rebuilt,
                                              max_displacement, flags)
     /probes/<name>/time, value (S,)          every step: s, and Pa (pressure) or m (level)

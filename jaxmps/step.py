@@ -38,6 +38,7 @@ class Diagnostics(NamedTuple):
     cg_iterations: jnp.ndarray
     cg_residual: jnp.ndarray
     n_surface: jnp.ndarray
+    density_max: jnp.ndarray  # max n*/n0 over fluid particles (clustering shows here)
     max_neighbors: jnp.ndarray
     max_row: jnp.ndarray
     rebuilt: jnp.ndarray  # extra neighbour searches within the step (0 normally)
@@ -210,6 +211,7 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
         cg_iterations=info.iterations,
         cg_residual=info.residual,
         n_surface=jnp.sum(surface, dtype=jnp.int32),
+        density_max=jnp.max(n_star[:nf]) / config.n0,
         max_neighbors=search.max_count,
         max_row=search.max_row,
         rebuilt=search.rebuilt.astype(jnp.int32),

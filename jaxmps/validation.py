@@ -103,3 +103,15 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
         "escaped": int((~inside[-1]).sum()),
         "surface_rise": float((y[-1].max() - y[0].max()) / l0),
     }
+
+
+def fluid_energy(result) -> np.ndarray:
+    """Kinetic + potential energy per unit depth of the fluid per frame, E = sum_i m (|u_i|^2 / 2
+    + g y_i) with m = rho l0^2 [J/m]; for a closed tank at rest or sloshing freely it must not
+    grow (viscosity and the pressure solve only dissipate)."""
+    fluid = result.kinds == FLUID
+    rho = float(np.asarray(result.params["rho"]))
+    g = -float(np.asarray(result.params["gravity"])[1])
+    m = rho * result.config["l0"] ** 2
+    u2 = (result.velocities[:, fluid] ** 2).sum(-1)
+    return m * (0.5 * u2 + g * result.positions[:, fluid, 1]).sum(-1)
