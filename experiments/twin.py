@@ -2,17 +2,18 @@
 
     python experiments/twin.py [--case sway shifting] [--iterations 40]
 
-sway: tank 0.4 x 0.2 m (l0 = 0.02 m, classic preset) swayed by Sway(A = 0.01 m, omega = 6 rad/s)
-for 0.6 s; the 'measurement' is the pressure at both walls (y = 0.05 m) from the true motion.
-Fit A and omega from A0 = 0.006 m (-40 %) and omega0 = 7.8 rad/s (+30 %).
-shifting: dam break (a = 0.146 m, l0 = a/10, sun) for 0.2 s, pressure at the foot of both
-walls, true shifting coefficient C = 0.01; fit C from C0 = 0.015 (+50 %).
+sway: tank 0.4 x 0.2 m (l0 = 0.02 m, sun preset) swayed by Sway(A = 0.01 m, omega = 6 rad/s)
+for 0.4 s (280 steps); the 'measurement' is the pressure at both walls (y = 0.05 m) from the
+true motion. Fit A and omega from A0 = 0.006 m (-40 %) and omega0 = 7.8 rad/s (+30 %).
+shifting: dam break (a = 0.146 m, l0 = a/10, sun) for 0.2 s (230 steps), pressure at the foot
+of both walls, true shifting coefficient C = 0.01; fit C from C0 = 0.015 (+50 %).
+The windows are short on purpose: beyond ~300 steps the particle-scale pressure noise of two
+runs that differ by round-off decorrelates and the exact gradient grows by orders of
+magnitude (experiments/gradient_length.py), so a long pressure record is not a smooth
+function of the parameters at this resolution.
 Each case runs without noise and with Gaussian noise of 5 % of the record's standard
 deviation added (seed 0). Adam on the bounded (sigmoid) reparametrisation with a learning
 rate halving every 10 iterations; the result is the iterate of lowest loss. Reports the
-relative error of each fitted parameter. (Why classic for the sway twin and short windows:
-with the sun preset the gradient of a sloshing rollout grows by orders of magnitude after
-~300 steps; see experiments/gradient_length.py.) Reports the
 relative error of each fitted parameter, the final loss and the time per iteration. Writes
 experiments/results/twin.{md,csv} and twin_<case>.png (loss and parameter histories).
 """
@@ -40,13 +41,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 def sway_case():
     probes = [PressureProbe("p_left", 0.0, 0.05), PressureProbe("p_right", 0.4, 0.05)]
-    scene = scenes.sloshing(
-        length=0.4, depth=0.2, l0=0.02, motion=Sway(0.01, 6.0), probes=probes, method="classic"
-    )
+    scene = scenes.sloshing(length=0.4, depth=0.2, l0=0.02, motion=Sway(0.01, 6.0), probes=probes)
     truth = {"motion.amplitude": 0.01, "motion.omega": 6.0}
     start = scene.params.replace(motion=as_motion_arrays(Sway(0.006, 7.8), "float64"))
     bounds = {"motion.amplitude": (0.001, 0.03), "motion.omega": (3.0, 10.0)}
-    return scene, 0.6, truth, start, bounds, {"motion.amplitude": 0.006, "motion.omega": 7.8}
+    return scene, 0.4, truth, start, bounds, {"motion.amplitude": 0.006, "motion.omega": 7.8}
 
 
 def shifting_case():

@@ -107,6 +107,7 @@ def calibrate(
     steps: int = 30,
     optimizer=None,
     checkpoint: int | None = None,
+    truncate: int | None = None,
     smooth: float | None = None,
     progress=True,
     out: str | None = None,
@@ -128,8 +129,9 @@ def calibrate(
     if n_steps is None:
         t_last = max(float(np.max(t)) for t, _ in target.values()) + max(offset_hi, 0.0)
         n_steps = math.ceil(t_last / dt) + 1
-        if checkpoint:
-            n_steps = math.ceil(n_steps / checkpoint) * checkpoint
+        if checkpoint or truncate:
+            k = truncate or checkpoint
+            n_steps = math.ceil(n_steps / k) * k
     data = {k: (jnp.asarray(t), jnp.asarray(v)) for k, (t, v) in target.items()}
     scales = {k: float(np.std(np.asarray(v))) or 1.0 for k, (_, v) in target.items()}
     bounds = {k: (float(lo), float(hi)) for k, (lo, hi) in fit.items()}
@@ -148,7 +150,7 @@ def calibrate(
     def loss_fn(z):
         v = values_of(z)
         params = set_values(params0, v)
-        _, diag = rollout(scene, n_steps, params=params, checkpoint=checkpoint)
+        _, diag = rollout(scene, n_steps, params=params, checkpoint=checkpoint, truncate=truncate)
         offset = v.get("time_offset", 0.0)
         total = 0.0
         for name, (t, y) in data.items():

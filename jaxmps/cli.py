@@ -389,9 +389,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
     }
     records = {k: (refs[k][0][window[k]], refs[k][1][window[k]]) for k in refs}
     n_steps = math.ceil(t_end / dt)
-    checkpoint = args.checkpoint
-    if checkpoint is None:
-        checkpoint = max(1, round(math.sqrt(n_steps)))
+    checkpoint = args.truncate or args.checkpoint or max(1, round(math.sqrt(n_steps)))
     n_steps = math.ceil(n_steps / checkpoint) * checkpoint
     out = args.out or os.path.join("results", f"{name}-calibration")
     os.makedirs(out, exist_ok=True)
@@ -406,7 +404,8 @@ def calibrate_command(args: argparse.Namespace) -> int:
             n_steps=n_steps,
             steps=args.iterations,
             optimizer=optax.adam(args.lr),
-            checkpoint=checkpoint,
+            checkpoint=None if args.truncate else checkpoint,
+            truncate=args.truncate,
             smooth=args.smooth,
             progress=False if args.quiet else (sys.stderr if args.json else True),
             out=os.path.join(out, "history.json"),
@@ -449,6 +448,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
         seconds=sum(h["seconds"] for h in result.history),
         n_steps=n_steps,
         checkpoint=checkpoint,
+        truncate=args.truncate,
         errors=errors,
         files=files,
     )
@@ -535,6 +535,12 @@ def main(argv: list[str] | None = None) -> int:
         "--smooth", type=float, default=None, help="moving average of the simulation [s]"
     )
     c.add_argument("--checkpoint", type=int, default=None, help="steps per checkpoint (sqrt)")
+    c.add_argument(
+        "--truncate",
+        type=int,
+        default=None,
+        help="truncated backpropagation over windows of this many steps (for long rollouts)",
+    )
     c.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
     c.add_argument("--out", default=None, help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress lines")

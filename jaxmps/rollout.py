@@ -23,13 +23,19 @@ def run_steps(
     return rollout_steps(config, params, state, n_steps)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 3, 4))
+@functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))
 def run_checkpointed(
-    config: Config, params: Params, state: State, n_steps: int, chunk: int
+    config: Config, params: Params, state: State, n_steps: int, chunk: int, truncate: bool = False
 ) -> tuple[State, Diagnostics]:
     """n_steps as an outer scan over chunks of `chunk` steps whose inner scan is wrapped in
     `jax.checkpoint`: reverse mode stores one state per chunk and recomputes the chunk, so
-    memory grows as n_steps/chunk + chunk states instead of n_steps (chunk ~ sqrt(n_steps))."""
+    memory grows as n_steps/chunk + chunk states instead of n_steps (chunk ~ sqrt(n_steps)).
+
+    truncate=True also stops the gradient of the state at every chunk boundary (truncated
+    backpropagation): the gradient then holds only the effect of the parameters within each
+    chunk. Not the exact gradient, but a bounded one where the exact gradient of a long
+    rollout is swamped by the exponential growth of particle-scale perturbations
+    (experiments/gradient_length.py)."""
     if n_steps % chunk:
         raise ValueError(f"n_steps = {n_steps} is not a multiple of checkpoint = {chunk}")
 
@@ -37,7 +43,12 @@ def run_checkpointed(
     def inner(s):
         return rollout_steps(config, params, s, chunk)
 
-    final, diags = jax.lax.scan(lambda s, _: inner(s), state, None, length=n_steps // chunk)
+    def outer(s, _):
+        if truncate:
+            s = jax.tree_util.tree_map(jax.lax.stop_gradient, s)
+        return inner(s)
+
+    final, diags = jax.lax.scan(outer, state, None, length=n_steps // chunk)
     return final, jax.tree_util.tree_map(lambda a: a.reshape(n_steps, *a.shape[2:]), diags)
 
 
@@ -48,16 +59,24 @@ def rollout(
     params: Params | None = None,
     state: State | None = None,
     checkpoint: int | None = None,
+    truncate: int | None = None,
 ):
     """Run `n_steps` from the scene's (or the given) state: returns (final State, Diagnostics
     stacked over steps, including the probe values `diagnostics.probes` (n_steps, P)).
 
     Pure in params and state, so it can be differentiated (jax.grad) and vmapped.
     checkpoint=k nests the scan with jax.checkpoint on chunks of k steps (n_steps must be a
-    multiple of k) to bound the memory of reverse-mode gradients. No capacity regrowth happens
+    multiple of k) to bound the memory of reverse-mode gradients. truncate=k does the same
+    and also cuts the gradient's path through the state every k steps (truncated
+    backpropagation, see run_checkpointed); the forward values are unchanged. No capacity
+    regrowth happens
     here: check `diagnostics.flags` (`simulate` is the driver that regrows and redoes)."""
     params = scene.params if params is None else params
     state = scene.state if state is None else state
+    if truncate:
+        if checkpoint and checkpoint != truncate:
+            raise ValueError("truncate=k checkpoints every k steps; give one of the two")
+        return run_checkpointed(scene.config, params, state, n_steps, truncate, True)
     if checkpoint:
         return run_checkpointed(scene.config, params, state, n_steps, checkpoint)
     return run_steps(scene.config, params, state, n_steps)

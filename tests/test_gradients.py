@@ -23,11 +23,11 @@ def _scene(method="sun"):
     )
 
 
-def _loss(scene, n=30, checkpoint=None):
+def _loss(scene, n=30, checkpoint=None, truncate=None):
     def f(amplitude, gamma):
         m = Sway(amplitude, jnp.asarray(6.0), jnp.asarray(0.0), jnp.asarray(0.0))
         p = scene.params.replace(motion=m, gamma=gamma)
-        _, d = jaxmps.rollout(scene, n, params=p, checkpoint=checkpoint)
+        _, d = jaxmps.rollout(scene, n, params=p, checkpoint=checkpoint, truncate=truncate)
         return jnp.mean((d.probes[:, 0] - 2000.0) ** 2) / 1e6
 
     return f
@@ -52,6 +52,17 @@ def test_checkpointed_rollout_equals_the_plain_one():
     plain, ckpt = _loss(s, 20), _loss(s, 20, checkpoint=5)
     assert float(plain(a, g)) == pytest.approx(float(ckpt(a, g)), rel=1e-12)
     np.testing.assert_allclose(jax.grad(plain)(a, g), jax.grad(ckpt)(a, g), rtol=1e-10)
+
+
+def test_truncated_backpropagation_keeps_values_and_cuts_only_across_windows():
+    s = _scene()
+    a, g = jnp.asarray(0.01), s.params.gamma
+    plain, one_window, windows = _loss(s, 20), _loss(s, 20, truncate=20), _loss(s, 20, truncate=5)
+    assert float(windows(a, g)) == pytest.approx(float(plain(a, g)), rel=1e-12)
+    exact = jax.grad(plain)(a, g)
+    np.testing.assert_allclose(jax.grad(one_window)(a, g), exact, rtol=1e-10)
+    cut = jax.grad(windows)(a, g)
+    assert np.all(np.isfinite(cut)) and not np.allclose(cut, exact, rtol=1e-6)
 
 
 def test_twin_calibration_recovers_the_amplitude():
