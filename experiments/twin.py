@@ -2,15 +2,19 @@
 
     python experiments/twin.py [--case sway shifting] [--iterations 40]
 
-sway: tank 0.4 x 0.2 m (l0 = 0.02 m, sun preset) swayed by Sway(A = 0.01 m, omega = 6 rad/s)
-for 0.4 s (280 steps); the 'measurement' is the pressure at both walls (y = 0.05 m) from the
-true motion. Fit A and omega from A0 = 0.006 m (-40 %) and omega0 = 7.8 rad/s (+30 %).
+sway: tank 0.4 x 0.2 m (l0 = 0.02 m, sun preset) swayed by Sway(A = 0.02 m = 0.05 L,
+omega = 6 rad/s) for 0.4 s (280 steps); the 'measurement' is the pressure at both walls
+(y = 0.05 m, gauge radius 3 l0) from the true motion. Fit A and omega from A0 = 0.012 m
+(-40 %) and omega0 = 7.8 rad/s (+30 %).
 shifting: dam break (a = 0.146 m, l0 = a/10, sun) for 0.2 s (230 steps), pressure at the foot
-of both walls, true shifting coefficient C = 0.01; fit C from C0 = 0.015 (+50 %).
-The windows are short on purpose: beyond ~300 steps the particle-scale pressure noise of two
-runs that differ by round-off decorrelates and the exact gradient grows by orders of
-magnitude (experiments/gradient_length.py), so a long pressure record is not a smooth
-function of the parameters at this resolution.
+of both walls (y = 0.03 m, radius 0.045 m), true shifting coefficient C = 0.01; fit C from
+C0 = 0.015 (+50 %).
+Record and run are compared after the same 0.05 s moving average (calibrate(smooth=...)).
+Why short windows, large gauges and the average: the particle pressure carries a noise of a
+few % of rho g h whose fine structure two runs lose in common after a few hundred steps (it
+decorrelates from round-off, and the exact gradient grows by orders of magnitude:
+experiments/gradient_length.py); a small forcing or an unfiltered record makes the loss a
+rough function of the parameters.
 Each case runs without noise and with Gaussian noise of 5 % of the record's standard
 deviation added (seed 0). Adam on the bounded (sigmoid) reparametrisation with a learning
 rate halving every 10 iterations; the result is the iterate of lowest loss. Reports the
@@ -31,6 +35,7 @@ from _table import RESULTS, write_table
 
 import jaxmps
 from jaxmps import scenes
+from jaxmps.calibrate import moving_average
 from jaxmps.motion import Sway
 from jaxmps.probes import PressureProbe
 from jaxmps.state import as_motion_arrays
@@ -40,17 +45,23 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 def sway_case():
-    probes = [PressureProbe("p_left", 0.0, 0.05), PressureProbe("p_right", 0.4, 0.05)]
-    scene = scenes.sloshing(length=0.4, depth=0.2, l0=0.02, motion=Sway(0.01, 6.0), probes=probes)
-    truth = {"motion.amplitude": 0.01, "motion.omega": 6.0}
-    start = scene.params.replace(motion=as_motion_arrays(Sway(0.006, 7.8), "float64"))
-    bounds = {"motion.amplitude": (0.001, 0.03), "motion.omega": (3.0, 10.0)}
-    return scene, 0.4, truth, start, bounds, {"motion.amplitude": 0.006, "motion.omega": 7.8}
+    probes = [
+        PressureProbe("p_left", 0.0, 0.05, radius=0.06),
+        PressureProbe("p_right", 0.4, 0.05, radius=0.06),
+    ]
+    scene = scenes.sloshing(length=0.4, depth=0.2, l0=0.02, motion=Sway(0.02, 6.0), probes=probes)
+    truth = {"motion.amplitude": 0.02, "motion.omega": 6.0}
+    start = scene.params.replace(motion=as_motion_arrays(Sway(0.012, 7.8), "float64"))
+    bounds = {"motion.amplitude": (0.002, 0.06), "motion.omega": (3.0, 10.0)}
+    return scene, 0.4, truth, start, bounds, {"motion.amplitude": 0.012, "motion.omega": 7.8}
 
 
 def shifting_case():
     a = 0.146
-    probes = [PressureProbe("p_left", 0.0, 0.02), PressureProbe("p_right", 4 * a, 0.02)]
+    probes = [
+        PressureProbe("p_left", 0.0, 0.03, radius=0.045),
+        PressureProbe("p_right", 4 * a, 0.03, radius=0.045),
+    ]
     scene = scenes.dam_break(l0=a / 10, probes=probes)
     truth = {"shift_coefficient": 0.01}
     start = scene.params.replace(shift_coefficient=np.asarray(0.015))
@@ -59,6 +70,7 @@ def shifting_case():
 
 
 CASES = {"sway": sway_case, "shifting": shifting_case}
+SMOOTH = 0.05  # s: the moving average applied to the record and, in the loss, to the run
 
 
 def main() -> None:
@@ -74,7 +86,11 @@ def main() -> None:
         scene = jaxmps.fit_capacities(scene, n_steps)
         _, diag = jaxmps.rollout(scene, n_steps)
         t = np.asarray(diag.time)
-        clean = {p.name: np.asarray(diag.probes[:, k]) for k, p in enumerate(scene.config.probes)}
+        width = round(SMOOTH / float(scene.params.dt))
+        clean = {
+            p.name: np.asarray(moving_average(diag.probes[:, k], width))
+            for k, p in enumerate(scene.config.probes)
+        }
         rng = np.random.default_rng(0)
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
         for noise in (0.0, 0.05):
@@ -92,6 +108,7 @@ def main() -> None:
                 n_steps=n_steps,
                 steps=args.iterations,
                 optimizer=optax.adam(schedule),
+                smooth=width * float(scene.params.dt),
                 progress=True,
                 out=os.path.join(RESULTS, f"twin_{name}_noise{noise:g}.json"),
             )
