@@ -1,18 +1,18 @@
-"""Calibration against measured records, with `jaxmps calibrate` (run with --run, ~1 h here):
+"""Calibration against measured records, with `jaxmps calibrate` (run with --run, ~1.5 h on this loaded 2-core machine):
 
     jaxmps calibrate experiments/cases/lobovsky.toml --probe sensor1 \\
         --fit shift_coefficient=0.002:0.05 --fit time_offset=-0.03:0.03 --t-end 0.6 \\
         --iterations 8 --lr 0.15 --smooth 0.005 --truncate 50 \\
         --out experiments/results/calibrate_lobovsky
     jaxmps calibrate experiments/cases/akyildiz_calibration.toml \\
-        --fit motion.amplitude=0.02:0.12 --fit motion.phase=-3.14159:3.14159 --t-end 2.4 \\
-        --iterations 6 --lr 0.2 --smooth 0.1 --truncate 50 \\
+        --fit motion.amplitude=0.02:0.12 --fit motion.phase=-3.14159:3.14159 --t-end 1.6 \\
+        --iterations 4 --lr 0.3 --smooth 0.1 --truncate 50 \\
         --out experiments/results/calibrate_akyildiz
 
 Lobovsky et al. (2014) H = 0.3 m: the shifting coefficient C and a time offset fitted to
 pressure sensor 1 over the first 0.6 s (T = t sqrt(g/H) < 3.4: the impact and the start of the
 plateau); sensors 2 and 3 (not fitted) are the check. Akyildiz & Unal (2006): pitch amplitude
-and phase fitted to transducer 2 over 2.4 s (the gauge height is inferred from the record's
+and phase fitted to transducer 2 over 1.6 s (the gauge height is inferred from the record's
 mean; see the case file). Without --run, collects the two summary.json files into
 experiments/results/calibration_real.{md,csv}: per probe, whether it was fitted and its RMS
 error (also relative to the record's standard deviation) before and after, with the fitted
