@@ -1,4 +1,5 @@
-"""Calibration against measured records, with `jaxmps calibrate` (run with --run, ~1.5 h on this loaded 2-core machine):
+"""Calibration against measured records with `jaxmps calibrate` (run them with --run; about
+1.5 h on this loaded 2-core machine):
 
     jaxmps calibrate experiments/cases/lobovsky.toml --probe sensor1 \\
         --fit shift_coefficient=0.002:0.05 --fit time_offset=-0.03:0.03 --t-end 0.6 \\
