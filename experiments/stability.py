@@ -20,11 +20,13 @@ Writes experiments/results/stability.{md,csv}.
 from __future__ import annotations
 
 import argparse
+import csv
 import math
+import os
 import time
 
 import numpy as np
-from _table import write_table
+from _table import RESULTS, write_table
 
 import jaxmps
 from jaxmps import scenes, validation
@@ -36,7 +38,8 @@ L, H = 0.4, 0.2  # the sloshing / rest tank
 
 
 def rest(**kw):
-    return scenes.sloshing(length=L, depth=H, l0=kw.pop("l0", H / 20), **kw)
+    kw = {"depth": H, "l0": H / 20, **kw}
+    return scenes.sloshing(length=L, **kw)
 
 
 def sway(period_factor, amp_over_l, **kw):
@@ -133,6 +136,31 @@ def cases(quick: bool):
     return out
 
 
+def precision_case(t_end: float) -> tuple[str, str, dict]:
+    """The dam break (a/20) in float32 and float64: the largest difference of the surge front
+    (in units of a) over the frames and the RMS difference of the far-wall foot pressure
+    (in rho g 2a); pass when the front agrees within 0.02 a."""
+    from jaxmps.probes import PressureProbe
+
+    runs = {}
+    for dtype in ("float64", "float32"):
+        s = scenes.dam_break(dtype=dtype, probes=[PressureProbe("p", 4 * 0.146, 0.02)])
+        runs[dtype] = jaxmps.simulate(s, t_end, progress=False, save_every=10)
+    z = {k: np.asarray(validation.dam_break_errors(r)["Z"]) for k, r in runs.items()}
+    p = {k: r.probes["p"]["value"] / (RHO_G_2A) for k, r in runs.items()}
+    m = dict(
+        front_diff_a=float(np.abs(z["float32"] - z["float64"]).max()),
+        p_wall_rms_diff=float(np.sqrt(np.mean((p["float32"] - p["float64"]) ** 2))),
+        p_wall_rms=float(np.sqrt(np.mean(p["float64"] ** 2))),
+        steps=len(runs["float32"].diagnostics["time"]),
+    )
+    ok = m["front_diff_a"] < 0.02
+    return ("pass" if ok else "fail"), "" if ok else "front differs by > 0.02 a", m
+
+
+RHO_G_2A = 1000.0 * 9.81 * 2 * 0.146
+
+
 def evaluate(result, opts) -> tuple[str, str, dict]:
     d = result.diagnostics
     flags = int(np.bitwise_or.reduce(d["flags"]))
@@ -172,13 +200,21 @@ def main() -> None:
     ap.add_argument("--case", nargs="+", default=None, help="substrings of case names")
     ap.add_argument("--quick", action="store_true", help="2 s instead of 10 s at rest")
     args = ap.parse_args()
-    rows = []
+    table = "stability" + ("_quick" if args.quick else "")
+    rows = load_rows(table)  # finished cases are kept: the suite can be rerun case by case
     for name, make, t_end, opts in cases(args.quick):
         if args.case and not any(c in name for c in args.case):
             continue
         row = dict(case=name, t_end=t_end)
         t0 = time.perf_counter()
         try:
+            if opts.get("precision"):
+                outcome, why, m = precision_case(t_end)
+                row.update(outcome=outcome, why=why, **m)
+                rows = [r for r in rows if r["case"] != name] + [row]
+                print(row, flush=True)
+                write_table(table, rows)
+                continue
             scene = make()
             dt = None
             if "dt_factor" in opts:
@@ -194,9 +230,28 @@ def main() -> None:
         except jaxmps.SimulationError as exc:
             row.update(outcome="stopped", why=str(exc)[:160])
         row["wall_s"] = time.perf_counter() - t0
-        rows.append(row)
+        rows = [r for r in rows if r["case"] != name] + [row]
+        order = [c[0] for c in cases(args.quick)]
+        rows.sort(key=lambda r: order.index(r["case"]) if r["case"] in order else len(order))
         print(row, flush=True)
-    write_table("stability" + ("_quick" if args.quick else ""), rows)
+        write_table(table, rows)
+
+
+def load_rows(table: str) -> list[dict]:
+    path = os.path.join(RESULTS, f"{table}.csv")
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k, v in r.items():
+            try:
+                r[k] = (
+                    float(v) if v not in ("", None) and k not in ("case", "outcome", "why") else v
+                )
+            except ValueError:
+                pass
+    return rows
 
 
 if __name__ == "__main__":
