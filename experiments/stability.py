@@ -126,6 +126,7 @@ def cases(quick: bool):
             2.0,
             {},
         ),
+        ("float32 vs float64, dam break a/20", None, 0.3, dict(precision=True)),
         (
             "shallow layer 3 l0, rest",
             lambda: rest(l0=0.01, depth=0.03),

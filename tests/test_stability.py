@@ -8,13 +8,8 @@ import jaxmps
 from jaxmps import scenes, validation
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [dict(nu=0.0), dict(depth=0.03)],  # inviscid; a layer only 3 l0 deep
-    ids=["zero-viscosity", "shallow-3-l0"],
-)
-def test_tank_at_rest_stays_at_rest(kwargs):
-    s = scenes.sloshing(length=0.2, l0=0.01, **{"depth": 0.1, **kwargs})
+def test_inviscid_layer_three_particles_deep_stays_at_rest():
+    s = scenes.sloshing(length=0.2, depth=0.03, l0=0.01, nu=0.0)
     r = jaxmps.simulate(s, 60 * float(s.params.dt), progress=False, save_every=20)
     d = r.diagnostics
     assert int(np.bitwise_or.reduce(d["flags"])) == 0
