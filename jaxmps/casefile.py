@@ -279,6 +279,19 @@ def parse_case(data: dict, base_dir: str = ".") -> Case:
     )
 
 
+def _typed_table(where: str, value, fields: dict) -> tuple[str, dict]:
+    """(type, the other keys) of a table with a `type` key from `fields`, whose keys must be
+    among fields[type]."""
+    if not isinstance(value, dict):
+        raise CaseError(f"{where} must be a table, got {value!r}")
+    kind = value.get("type")
+    if kind not in fields:
+        raise CaseError(f"{where} type must be one of: {_choices(fields)}; got {kind!r}")
+    body = {k: v for k, v in value.items() if k != "type"}
+    _check_keys(f"{where} (type {kind!r})", body, fields[kind])
+    return kind, body
+
+
 def _parse_motion(value) -> dict | None:
     if value is None:
         return None
@@ -286,13 +299,7 @@ def _parse_motion(value) -> dict | None:
         if len(value) != 1:
             raise CaseError(f"a case has one tank motion; [[motion]] appears {len(value)} times")
         value = value[0]
-    if not isinstance(value, dict):
-        raise CaseError(f"motion must be a table [motion], got {value!r}")
-    kind = value.get("type")
-    if kind not in MOTION_FIELDS:
-        raise CaseError(f"[motion] type must be one of: {_choices(MOTION_FIELDS)}; got {kind!r}")
-    body = {k: v for k, v in value.items() if k != "type"}
-    _check_keys(f"[motion] of type {kind!r}", body, MOTION_FIELDS[kind])
+    kind, body = _typed_table("[motion]", value, MOTION_FIELDS)
     for key in ("amplitude",):
         if key not in body:
             raise CaseError(f"[motion] needs {key}")
@@ -315,13 +322,7 @@ def _parse_probes(value) -> list | None:
     out = []
     for k, p in enumerate(value):
         where = f"[[probes]] #{k + 1}"
-        if not isinstance(p, dict):
-            raise CaseError(f"{where} must be a table, got {p!r}")
-        kind = p.get("type")
-        if kind not in PROBE_FIELDS:
-            raise CaseError(f"{where} type must be one of: {_choices(PROBE_FIELDS)}; got {kind!r}")
-        body = {q: v for q, v in p.items() if q != "type"}
-        _check_keys(f"{where} (type {kind!r})", body, PROBE_FIELDS[kind])
+        kind, body = _typed_table(where, p, PROBE_FIELDS)
         required = ("name", "x", "y") if kind == "pressure" else ("name", "x")
         for key in required:
             if key not in body:
