@@ -189,12 +189,22 @@ def _matvecs(system, x, n):
     return jax.lax.fori_loop(0, n, lambda _, v: pressure.apply(system, v) * 1e-3 + x, x)
 
 
-def make_scene(size: str, method: str):
-    return scenes.dam_break(l0=A / SIZES[size], method=method)
+# named Config overrides, timed side by side in one process (`--variants`); the first one
+# named is the baseline of the speedup column
+VARIANTS = {
+    "default": {},
+    "jacobi": {"preconditioner": "jacobi"},
+}
 
 
-def bench_forward(size: str, method: str, steps: int, repeats: int, bw: dict) -> dict:
-    scene = make_scene(size, method)
+def make_scene(size: str, method: str, **overrides):
+    return scenes.dam_break(l0=A / SIZES[size], method=method, **overrides)
+
+
+def bench_forward(
+    size: str, method: str, steps: int, repeats: int, bw: dict, variant: str = "default"
+) -> dict:
+    scene = make_scene(size, method, **VARIANTS[variant])
     config, params, state0 = scene.config, scene.params, scene.state
 
     def flags_of(d) -> int:
@@ -247,12 +257,13 @@ def bench_forward(size: str, method: str, steps: int, repeats: int, bw: dict) ->
     ms_iter = 1e3 * t_solve / iters
     search_ms = 1e3 * t_build * (1.0 + rebuilt)
     ppe_ms = ms_iter * cg_mean
-    na, k = system.index.shape
+    k, na = system.index.shape
     bytes_iter = na * k * (4 + 8 + 8) + 12 * 8 * na
     dt = float(params.dt)
     row = dict(
         size=size,
         method=method,
+        variant=variant,
         fluid=config.n_fluid,
         particles=config.n_total,
         K=k,
@@ -371,7 +382,8 @@ def bench_reference(size: str, steps: int, jax_rows: list[dict]) -> dict:
     row["cg_iter_mean"] = float(row["cg_iter_mean"])
     for r in jax_rows:
         if r["size"] == size:
-            row[f"ratio_jaxmps_{r['method']}"] = r["ps_per_s"] / row["ps_per_s"]
+            suffix = "" if r["variant"] == "default" else f"_{r['variant']}"
+            row[f"ratio_jaxmps_{r['method']}{suffix}"] = r["ps_per_s"] / row["ps_per_s"]
     return row
 
 
@@ -452,6 +464,13 @@ def main() -> None:
         help="PySPH --dx values (default: its own, ~3.9k particles)",
     )
     ap.add_argument("--pysph-steps", type=int, default=200)
+    ap.add_argument(
+        "--variants",
+        nargs="+",
+        default=["default"],
+        choices=list(VARIANTS),
+        help="Config variants timed side by side; speedup is against the first",
+    )
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     tag = f"_{args.tag}" if args.tag else ""
@@ -475,10 +494,15 @@ def main() -> None:
     forward = []
     for size in sizes:
         for method in args.methods:
-            row, _ = bench_forward(size, method, args.steps, args.repeats, bw)
-            row["s_per_T"] = row["s_per_sim_s"] * math.sqrt(2 * A / 9.81)
-            forward.append(row)
-            print(row, flush=True)
+            for variant in args.variants:
+                row, _ = bench_forward(size, method, args.steps, args.repeats, bw, variant)
+                row["s_per_T"] = row["s_per_sim_s"] * math.sqrt(2 * A / 9.81)
+                base = next(
+                    r for r in forward + [row] if r["size"] == size and r["method"] == method
+                )
+                row["speedup"] = base["ms_per_step"] / row["ms_per_step"]
+                forward.append(row)
+                print(row, flush=True)
     write_table(f"bench{tag}_forward", forward)
 
     grad = []
@@ -515,7 +539,8 @@ def main() -> None:
                 p["s_per_sim_s"] = p["run_s"] / p["t_end"]
                 # the same geometry (column a x 2a, a = 1 m here): cost per unit of t sqrt(g/2a)
                 p["s_per_T"] = p["s_per_sim_s"] * math.sqrt(2 * 1.0 / 9.81)
-            near = [r for r in forward if r["method"] == "sun"] or forward
+            first = [r for r in forward if r["variant"] == args.variants[0]]
+            near = [r for r in first if r["method"] == "sun"] or first
             if near:  # the jaxmps row of the nearest fluid count
                 r = min(near, key=lambda r: abs(math.log(r["fluid"] / p["fluid"])))
                 p["vs_jaxmps"] = f"{r['size']} {r['method']}"

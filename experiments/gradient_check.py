@@ -106,8 +106,8 @@ def count_cg_iterations(loss, v0) -> dict:
     counts = {"forward": [], "adjoint": []}
     original = pressure.pcg
 
-    def counted(matvec, b, x0, inv_diag, tol, maxiter):
-        x, info = original(matvec, b, x0, inv_diag, tol, maxiter)
+    def counted(matvec, b, x0, precondition, tol, maxiter):
+        x, info = original(matvec, b, x0, precondition, tol, maxiter)
         jax.debug.callback(
             lambda k, cold: counts["adjoint" if cold else "forward"].append(int(k)),
             info.iterations,

@@ -82,6 +82,15 @@ class Config:
         cg_tol: relative residual ||b - A p|| <= cg_tol ||b||; None picks 1e-8 (float64) or
             1e-5 (float32).
         cg_maxiter: iteration cap of the PPE solve.
+        preconditioner: of the PPE's CG: "multigrid" (one V-cycle of a geometric-aggregation
+            hierarchy, jaxmps.multigrid: the iteration count stays ~25-35 from 1k to 20k
+            particles) or "jacobi" (diagonal; iterations grow like the depth in particles).
+        mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian / 2 keeps
+            every MPS coupling inside the coarse stencil).
+        mg_coarsest: coarsen by 2 x 2 until at most this many cells, then solve densely.
+        mg_omega: damping of the multigrid's Jacobi smoothing (0 < omega <= 1).
+        mg_sweeps: smoothing sweeps before and after each coarse-grid correction on the grid
+            levels (one on the particles).
         courant_limit: C in u_max dt / l0 <= C, checked before the run and monitored.
         source: PPE source term. "density": gamma rho/dt^2 (n* - n0)/n0 (Koshizuka & Oka);
             "mixed": rho/dt div(u*) - gamma rho/dt^2 (n_ref - n0)/n0 from the discrete
@@ -120,6 +129,11 @@ class Config:
     compressibility: float = 0.45e-9
     cg_tol: float | None = None
     cg_maxiter: int = 2000
+    preconditioner: str = "multigrid"
+    mg_cell: float = 6.0
+    mg_coarsest: int = 64
+    mg_omega: float = 0.9
+    mg_sweeps: int = 1
     courant_limit: float = 0.2
     source: str = "density"
     density_reference: str = "start"
@@ -155,6 +169,7 @@ class Config:
             "density_reference": ("start", "star"),
             "wall_condition": ("classic", "neumann"),
             "neighbor_search": ("cell", "fine"),
+            "preconditioner": ("jacobi", "multigrid"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -163,6 +178,10 @@ class Config:
             problems.append(
                 f"shift_limit must lie in (0, 0.5] (units of l0), got {self.shift_limit}"
             )
+        if not self.mg_cell >= 1:
+            problems.append(f"mg_cell must be >= 1 (units of l0), got {self.mg_cell}")
+        if not 0 < self.mg_omega <= 1 or self.mg_sweeps < 1 or self.mg_coarsest < 1:
+            problems.append("mg_omega must lie in (0, 1], mg_sweeps and mg_coarsest be >= 1")
         if self.wall_condition == "neumann" and self.n_dummy and self.dummy_owner is None:
             problems.append("wall_condition='neumann' needs the wall topology (dummy_owner)")
         if problems:

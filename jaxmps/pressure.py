@@ -20,27 +20,32 @@ connected cluster touches the surface or kappa > 0. That is what CG and its impl
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxmps import operators
+from jaxmps import multigrid, operators
 from jaxmps.config import Config
 from jaxmps.operators import Pairs
 from jaxmps.state import Params
 
 
 class PPE(NamedTuple):
-    """The assembled (matrix-free) system: weights (n_active, K) restricted to active
-    neighbours, the surface mask, the diagonal and the right-hand side."""
+    """The assembled (matrix-free) system: index and weight (K, n_active), column-major (one
+    row per neighbour slot, so the matvec gathers one contiguous index vector per slot;
+    unused slots point at the row itself with weight 0), the surface mask, the diagonal and
+    the right-hand side; `cell` (n_active, 2): the multigrid cell of each unknown
+    (`multigrid.particle_cells`; None for Jacobi)."""
 
     index: jnp.ndarray
     weight: jnp.ndarray
     dirichlet: jnp.ndarray
     diagonal: jnp.ndarray
     rhs: jnp.ndarray
+    cell: jnp.ndarray | None = None
 
 
 class SolveInfo(NamedTuple):
@@ -83,12 +88,15 @@ def assemble(
     dirichlet: jnp.ndarray,
     source: jnp.ndarray,
     neumann: tuple | None = None,
+    position: jnp.ndarray | None = None,
 ) -> PPE:
     """Build the symmetric system for the active particles; `dirichlet` marks p = 0 rows.
 
     Classic walls: couplings w_ij to active neighbours only. With `neumann` =
     (target, weight, constant) from `boundary.neumann_couplings`, dummy columns couple to
     their wall particle and the constants of the wall extrapolation join the right-hand side.
+    `position` (the positions the pairs were computed at) places the unknowns in the
+    multigrid cells; it is needed only with Config.preconditioner = "multigrid".
     """
     coef = operators.laplacian_coefficient(config)
     if neumann is None:
@@ -102,21 +110,35 @@ def assemble(
     shift = config.compressibility * params.rho / params.dt**2
     diagonal = jnp.where(dirichlet, 1.0, jnp.sum(w, axis=1) + shift)
     rhs = jnp.where(dirichlet, 0.0, source + extra)
-    return PPE(target, w, dirichlet, diagonal, rhs)
+    rows = jnp.arange(config.n_active, dtype=target.dtype)[:, None]
+    target = jnp.where(w != 0, target, rows)  # in bounds: dummies carry no unknown
+    cell = None
+    if config.preconditioner == "multigrid":
+        if position is None:
+            raise ValueError("the multigrid preconditioner needs the positions of the unknowns")
+        cell = multigrid.particle_cells(config, position[: config.n_active])
+    return PPE(target.T, w.T, dirichlet, diagonal, rhs, cell)
 
 
 def apply(system: PPE, x: jnp.ndarray) -> jnp.ndarray:
-    """A x: diagonal x_i - sum_j w_ij x~_j on unknown rows, x_i on Dirichlet rows."""
+    """A x: diagonal x_i - sum_j w_ij x~_j on unknown rows, x_i on Dirichlet rows.
+
+    Written as one gather per neighbour slot, summed in a Python loop: XLA then fuses the K
+    gathers and the sum into a single pass over the rows (measured 4-5x faster on CPU than
+    gathering the (n, K) block at once, which is materialised before the reduction).
+    """
     x_free = jnp.where(system.dirichlet, 0.0, x)
-    gathered = x_free[jnp.where(system.weight != 0, system.index, 0)]
-    off = jnp.sum(system.weight * gathered, axis=1)
-    return jnp.where(system.dirichlet, x, system.diagonal * x - off)
+    out = system.diagonal * x
+    for k in range(system.index.shape[0]):
+        out = out - system.weight[k] * x_free.at[system.index[k]].get(mode="promise_in_bounds")
+    return jnp.where(system.dirichlet, x, out)
 
 
 def pcg(
-    matvec: Callable, b: jnp.ndarray, x0: jnp.ndarray, inv_diag: jnp.ndarray, tol, maxiter: int
+    matvec: Callable, b: jnp.ndarray, x0: jnp.ndarray, precondition: Callable, tol, maxiter: int
 ) -> tuple[jnp.ndarray, SolveInfo]:
-    """Jacobi-preconditioned conjugate gradients until ||r|| <= tol ||b|| or maxiter.
+    """Preconditioned conjugate gradients (z = M r by `precondition`, M symmetric positive
+    definite) until ||r|| <= tol ||b|| or maxiter.
 
     Returns the solution and (iterations, ||r|| / ||b||) so convergence is visible. b = 0
     (e.g. the adjoint solve of an output that does not enter a loss) returns x = 0 at once;
@@ -126,7 +148,7 @@ def pcg(
     threshold = tol * b_norm
     x0 = jnp.where(b_norm > 0, x0, 0.0)
     r = b - matvec(x0)
-    z = inv_diag * r
+    z = precondition(r)
     state0 = (x0, r, z, jnp.vdot(r, z), jnp.asarray(0, jnp.int32))
 
     def cond(s):
@@ -140,7 +162,7 @@ def pcg(
         alpha = jnp.where(dad > 0, rz / jnp.where(dad > 0, dad, 1.0), 0.0)
         x = x + alpha * d
         r = r - alpha * ad
-        z = inv_diag * r
+        z = precondition(r)
         rz_new = jnp.vdot(r, z)
         d = z + jnp.where(rz != 0, rz_new / jnp.where(rz != 0, rz, 1.0), 0.0) * d
         return x, r, d, rz_new, k + 1
@@ -150,6 +172,17 @@ def pcg(
     return x, SolveInfo(k, residual)
 
 
+def preconditioner(config: Config, system: PPE) -> Callable:
+    """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.multigrid), both
+    fixed symmetric positive definite operators built from the (non-differentiated) system."""
+    inv_diag = 1.0 / system.diagonal
+    if config.preconditioner == "jacobi":
+        return lambda r: inv_diag * r
+    hierarchy = multigrid.build(config, system)
+    matvec = functools.partial(apply, system)
+    return lambda r: multigrid.precondition(config, hierarchy, matvec, system.diagonal, r)
+
+
 def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, SolveInfo]:
     """p = A^-1 b by PCG warm-started from x0, differentiable through the implicit adjoint.
 
@@ -157,16 +190,15 @@ def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, So
     with the same PCG (from lambda = 0: the previous pressure is no guess for the adjoint),
     which is valid because A is symmetric and the solves are converged to the same tolerance.
     """
-    inv_diag = 1.0 / system.diagonal
     tol = config.tolerance
     x0 = jax.lax.stop_gradient(jnp.where(system.dirichlet, 0.0, x0))
+    precondition = preconditioner(config, jax.lax.stop_gradient(system))
 
     def run(matvec, b):
-        return pcg(matvec, b, x0, jax.lax.stop_gradient(inv_diag), tol, config.cg_maxiter)
+        return pcg(matvec, b, x0, precondition, tol, config.cg_maxiter)
 
     def run_adjoint(matvec, b):  # the adjoint variable has other units: start from zero
-        zero = jnp.zeros_like(b)
-        return pcg(matvec, b, zero, jax.lax.stop_gradient(inv_diag), tol, config.cg_maxiter)
+        return pcg(matvec, b, jnp.zeros_like(b), precondition, tol, config.cg_maxiter)
 
     return jax.lax.custom_linear_solve(
         lambda x: apply(system, x),

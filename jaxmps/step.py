@@ -161,7 +161,9 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
             couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets)
     else:
         couplings = None
-    system = pressure.assemble(config, params, pairs_star, surface, source, couplings)
+    system = pressure.assemble(
+        config, params, pairs_star, surface, source, couplings, position=x_star
+    )
     p_new, info = pressure.solve(config, system, state.pressure[:na])
     if config.clip_negative_pressure:
         p_new = jnp.maximum(p_new, 0.0)

@@ -54,7 +54,7 @@ def _neumann_system(jit_step, steps=30):
     offsets = boundary.dummy_offsets(c, params, x)
     couplings = boundary.neumann_couplings(c, pairs, x, offsets)
     src = pressure.density_source(c, params, n)
-    return c, pressure.assemble(c, params, pairs, surface, src, couplings)
+    return c, pressure.assemble(c, params, pairs, surface, src, couplings, position=x)
 
 
 def test_neumann_operator_is_symmetric_positive_definite(jit_step):

@@ -10,6 +10,11 @@ from jaxmps import neighbors, operators, pressure, scenes
 
 @pytest.fixture(scope="module")
 def system(jit_step):
+    return classic_system(jit_step)
+
+
+def classic_system(jit_step):
+    """(config, params, PPE, state) of a collapsing dam break at a/8 after 40 steps."""
     s = scenes.dam_break(l0=0.146 / 8)
     c, params, state = s.config, s.params, s.state
     for _ in range(40):  # a real, disordered configuration: the column is collapsing
@@ -21,7 +26,8 @@ def system(jit_step):
     surface = n < c.surface_beta * c.n0
     assert 0 < int(surface.sum()) < c.n_active
     src = pressure.density_source(c, params, n)
-    return c, params, pressure.assemble(c, params, pairs, surface, src), state
+    sysm = pressure.assemble(c, params, pairs, surface, src, position=state.position)
+    return c, params, sysm, state
 
 
 def _dense(sysm):

@@ -1,0 +1,210 @@
+"""Geometric-aggregation multigrid preconditioner for the PPE.
+
+Jacobi-preconditioned CG on the MPS pressure Laplacian needs O(sqrt(kappa)) = O(H/l0)
+iterations (H the water depth): 75 at 1k fluid particles, 160 at 5k, 300 at 20k. This module
+builds, once per solve, a hierarchy whose V-cycle is used as the CG preconditioner M ~ A^-1 so
+that the iteration count no longer grows with resolution.
+
+Aggregation (unsmoothed, Vanek/Notay style, but geometric so every coarse level is a grid):
+the free (non-Dirichlet) unknowns are grouped by the square cell of size `mg_cell` l0 that
+holds the particle; P is the piecewise-constant prolongation (P_iI = 1 if particle i is free
+and lies in cell I). The coarse operator is the Galerkin product
+
+    A_1 = P^T A P,   (A_1)_IJ = sum_{i in I} sum_{j in J} A_ij,
+
+stored as a 5 x 5 stencil on the cell grid: with mg_cell >= re_laplacian every MPS coupling
+joins neighbouring cells, and the Neumann wall couplings (through a dummy particle, up to about
+twice that distance) reach at most two cells. A coupling beyond the stencil (a pathological
+geometry) is lumped: its -W leaves the off-diagonal and +W goes to both diagonals, which adds
+W (e_I + e_J)(e_I + e_J)^T >= 0, so A_1 stays symmetric positive definite. Further levels
+aggregate 2 x 2 cells, A_{l+1} = P_l^T A_l P_l (an einsum with a fixed 0/1 tensor), until at
+most `mg_coarsest` cells are left; that level is inverted densely.
+
+The preconditioner is one symmetric V-cycle: damped Jacobi (weight omega) before and after each
+coarse correction, the same number of sweeps each side, an exact coarsest solve. Every level
+matrix is a weakly diagonally dominant M-matrix (Galerkin aggregation keeps row sums
+non-negative and off-diagonals non-positive), so omega <= 1 smoothing converges in the energy
+norm and the V-cycle is a fixed symmetric positive definite operator: what CG (and its adjoint
+through `lax.custom_linear_solve(symmetric=True)`) needs. It only changes how fast CG
+converges, not what it converges to.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmps.config import Config
+
+STENCIL = 5  # coarse couplings to offsets -2..2 in each direction
+_R = STENCIL // 2
+
+
+class Hierarchy(NamedTuple):
+    """cell (n_active,) int32: level-1 cell of each unknown (n_cells for Dirichlet rows);
+    stencils: per grid level (5, 5, ny, nx) couplings S[a, b, y, x] of cell (y, x) to
+    (y + a - 2, x + b - 2) (offsets first: each offset plane is contiguous);
+    coarsest_inverse (m, m): the dense inverse of the last level."""
+
+    cell: jnp.ndarray
+    stencils: tuple
+    coarsest_inverse: jnp.ndarray
+
+
+def grid_shapes(config: Config) -> tuple[tuple[int, int], ...]:
+    """(ny, nx) of every grid level: cells of mg_cell l0, then halved (rounded up) until at
+    most mg_coarsest cells remain."""
+    size = config.mg_cell * config.l0
+    nx, ny = (
+        max(1, math.ceil((h - lo) / size))
+        for lo, h in zip(config.domain_lo, config.domain_hi, strict=True)
+    )
+    shapes = [(ny, nx)]
+    while ny * nx > config.mg_coarsest and (ny > 1 or nx > 1):
+        ny, nx = -(-ny // 2), -(-nx // 2)
+        shapes.append((ny, nx))
+    return tuple(shapes)
+
+
+def particle_cells(config: Config, position: jnp.ndarray) -> jnp.ndarray:
+    """Level-1 cell coordinates (n, 2) as (cy, cx), clipped into the grid."""
+    ny, nx = grid_shapes(config)[0]
+    lo = jnp.asarray(config.domain_lo, position.dtype)
+    c = jnp.floor((position - lo) / (config.mg_cell * config.l0))
+    c = jnp.nan_to_num(c, nan=0.0, posinf=0.0, neginf=0.0).astype(jnp.int32)
+    return jnp.stack([jnp.clip(c[:, 1], 0, ny - 1), jnp.clip(c[:, 0], 0, nx - 1)], axis=1)
+
+
+@functools.cache
+def _coarsening_tensor() -> np.ndarray:
+    """M[sy, sx, a, b, A, B] = 1 when the fine cell (2Y + sy, 2X + sx) coupled at offset
+    (a - 2, b - 2) lands in the coarse cell at offset (A - 2, B - 2) of (Y, X)."""
+    m = np.zeros((2, 2, STENCIL, STENCIL, STENCIL, STENCIL))
+    for sy in range(2):
+        for sx in range(2):
+            for a in range(STENCIL):
+                for b in range(STENCIL):
+                    m[sy, sx, a, b, (sy + a - _R) // 2 + _R, (sx + b - _R) // 2 + _R] = 1.0
+    return m
+
+
+@functools.cache
+def _inside(ny: int, nx: int) -> np.ndarray:
+    """(5, 5, ny, nx) mask: the offset (a - 2, b - 2) of cell (y, x) lands inside the grid."""
+    a, b, y, x = np.meshgrid(
+        np.arange(STENCIL), np.arange(STENCIL), np.arange(ny), np.arange(nx), indexing="ij"
+    )
+    ty, tx = y + a - _R, x + b - _R
+    return (ty >= 0) & (ty < ny) & (tx >= 0) & (tx < nx)
+
+
+def coarsen(stencil: jnp.ndarray, shape: tuple[int, int]) -> jnp.ndarray:
+    """Galerkin 2 x 2 aggregation P^T S P of a grid stencil (5, 5, ny, nx) to `shape`."""
+    ny, nx = stencil.shape[2:]
+    cy, cx = shape
+    stencil = stencil * jnp.asarray(_inside(ny, nx), stencil.dtype)  # no couplings off the grid
+    s = jnp.pad(stencil, ((0, 0), (0, 0), (0, 2 * cy - ny), (0, 2 * cx - nx)))
+    s = s.reshape(STENCIL, STENCIL, cy, 2, cx, 2)
+    m = jnp.asarray(_coarsening_tensor(), stencil.dtype)
+    return jnp.einsum("abysxt,stabAB->AByx", s, m)
+
+
+def grid_apply(stencil: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+    """(S x)[y, x] = sum_ab S[y, x, a, b] x[y + a - 2, x + b - 2] (zero outside the grid)."""
+    ny, nx = x.shape
+    xp = jnp.pad(x, _R)
+    out = jnp.zeros_like(x)
+    for a in range(STENCIL):
+        for b in range(STENCIL):
+            out = out + stencil[a, b] * xp[a : a + ny, b : b + nx]
+    return out
+
+
+def _centre(stencil: jnp.ndarray) -> jnp.ndarray:
+    """The diagonal of a level, 1 for empty cells (no free unknown: identity rows)."""
+    d = stencil[_R, _R]
+    return jnp.where(d > 0, d, 1.0)
+
+
+def _dense(stencil: jnp.ndarray) -> jnp.ndarray:
+    """The (m, m) matrix of a grid stencil, m = ny nx (row-major cells)."""
+    ny, nx = stencil.shape[2:]
+    m = ny * nx
+    a, b, y, x = np.meshgrid(
+        np.arange(STENCIL), np.arange(STENCIL), np.arange(ny), np.arange(nx), indexing="ij"
+    )
+    ty, tx = y + a - _R, x + b - _R
+    inside = _inside(ny, nx)
+    rows = (y * nx + x)[inside]
+    cols = (ty * nx + tx)[inside]
+    dense = jnp.zeros((m, m), stencil.dtype).at[rows, cols].add(stencil[inside])
+    empty = stencil[_R, _R].reshape(m) <= 0
+    return dense + jnp.diag(jnp.where(empty, 1.0, 0.0).astype(stencil.dtype))
+
+
+def build(config: Config, system) -> Hierarchy:
+    """The hierarchy of the PPE `system` (pressure.PPE, its `cell` from `particle_cells`)."""
+    shapes = grid_shapes(config)
+    ny, nx = shapes[0]
+    n_cells = ny * nx
+    free = ~system.dirichlet
+    cyx = system.cell
+    cell = jnp.where(free, cyx[:, 0] * nx + cyx[:, 1], n_cells)
+    # level 1: sum the fine entries into the 5 x 5 stencil of the row's cell
+    j = system.index  # (K, n_active)
+    couple = free[None, :] & free[j] & (system.weight != 0)
+    d = cyx[j] - cyx[None, :, :]
+    in_stencil = jnp.all(jnp.abs(d) <= _R, axis=-1)
+    slot = jnp.where(in_stencil, (d[..., 0] + _R) * STENCIL + (d[..., 1] + _R), _R * STENCIL + _R)
+    value = jnp.where(couple, jnp.where(in_stencil, -system.weight, system.weight), 0.0)
+    centre = _R * STENCIL + _R
+    # flat bin (offset, cell); the extra cell n_cells collects the Dirichlet rows
+    seg = jnp.concatenate(
+        [(slot * (n_cells + 1) + cell[None, :]).ravel(), centre * (n_cells + 1) + cell]
+    )
+    val = jnp.concatenate([value.ravel(), jnp.where(free, system.diagonal, 0.0)])
+    s1 = jax.ops.segment_sum(val, seg, num_segments=(n_cells + 1) * STENCIL**2)
+    s1 = s1.reshape(STENCIL, STENCIL, n_cells + 1)[:, :, :n_cells]
+    stencils = [s1.reshape(STENCIL, STENCIL, ny, nx)]
+    for shape in shapes[1:]:
+        stencils.append(coarsen(stencils[-1], shape))
+    inverse = jnp.linalg.inv(_dense(stencils[-1]))
+    return Hierarchy(cell, tuple(stencils), inverse)
+
+
+def _grid_vcycle(config: Config, h: Hierarchy, level: int, r: jnp.ndarray) -> jnp.ndarray:
+    """Approximate S_level^-1 r on a grid level (r of shape (ny, nx))."""
+    stencil = h.stencils[level]
+    if level == len(h.stencils) - 1:
+        return (h.coarsest_inverse @ r.ravel()).reshape(r.shape)
+    omega, sweeps = config.mg_omega, config.mg_sweeps
+    diag = _centre(stencil)
+    x = omega * r / diag
+    for _ in range(sweeps - 1):
+        x = x + omega * (r - grid_apply(stencil, x)) / diag
+    res = r - grid_apply(stencil, x)
+    cy, cx = h.stencils[level + 1].shape[2:]
+    ny, nx = r.shape
+    rc = jnp.pad(res, ((0, 2 * cy - ny), (0, 2 * cx - nx))).reshape(cy, 2, cx, 2).sum((1, 3))
+    ec = _grid_vcycle(config, h, level + 1, rc)
+    x = x + jnp.repeat(jnp.repeat(ec, 2, axis=0), 2, axis=1)[:ny, :nx]
+    for _ in range(sweeps):
+        x = x + omega * (r - grid_apply(stencil, x)) / diag
+    return x
+
+
+def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray) -> jnp.ndarray:
+    """z = M r: one symmetric V-cycle from the particles (level 0) down to the dense level."""
+    ny, nx = h.stencils[0].shape[2:]
+    omega = config.mg_omega
+    x = omega * r / diagonal
+    res = r - matvec(x)
+    rc = jax.ops.segment_sum(res, h.cell, num_segments=ny * nx + 1)[:-1].reshape(ny, nx)
+    ec = _grid_vcycle(config, h, 0, rc).ravel()
+    x = x + jnp.concatenate([ec, jnp.zeros(1, ec.dtype)])[h.cell]
+    return x + omega * (r - matvec(x)) / diagonal

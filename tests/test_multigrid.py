@@ -1,0 +1,64 @@
+"""The multigrid preconditioner is a fixed SPD operator, and it cuts the CG iterations without
+changing the solution."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import multigrid, pressure
+from tests.test_boundary import _neumann_system
+from tests.test_pressure import classic_system
+
+
+def _dense(fn, n):
+    return np.asarray(jax.vmap(fn)(jnp.eye(n))).T
+
+
+@pytest.fixture(scope="module")
+def classic(jit_step):
+    c, _, sysm, _ = classic_system(jit_step)
+    return c, sysm
+
+
+@pytest.fixture(scope="module")
+def neumann(jit_step):
+    return _neumann_system(jit_step)
+
+
+def test_coarsening_is_the_galerkin_product():
+    """coarsen(S) equals P^T S P with the 2 x 2 piecewise-constant P, on a random stencil."""
+    rng = np.random.default_rng(1)
+    ny, nx = 5, 7
+    s = jnp.asarray(rng.normal(size=(5, 5, ny, nx)))
+    fine = _dense(lambda e: multigrid.grid_apply(s, e.reshape(ny, nx)).ravel(), ny * nx)
+    cy, cx = -(-ny // 2), -(-nx // 2)
+    p = np.zeros((ny * nx, cy * cx))
+    for y in range(ny):
+        for x in range(nx):
+            p[y * nx + x, (y // 2) * cx + x // 2] = 1.0
+    coarse = multigrid.coarsen(s, (cy, cx))
+    got = _dense(lambda e: multigrid.grid_apply(coarse, e.reshape(cy, cx)).ravel(), cy * cx)
+    np.testing.assert_allclose(got, p.T @ fine @ p, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["classic", "neumann"])
+def test_vcycle_is_symmetric_positive_definite(kind, classic, neumann):
+    c, sysm = classic if kind == "classic" else neumann
+    n = sysm.rhs.shape[0]
+    m = _dense(pressure.preconditioner(c, sysm), n)
+    np.testing.assert_allclose(m, m.T, atol=1e-9 * np.abs(m).max())
+    assert np.linalg.eigvalsh(0.5 * (m + m.T)).min() > 0
+    assert len(multigrid.grid_shapes(c)) >= 2  # a real hierarchy, not just a dense solve
+
+
+@pytest.mark.parametrize("kind", ["classic", "neumann"])
+def test_multigrid_cg_same_solution_fewer_iterations(kind, classic, neumann):
+    c, sysm = classic if kind == "classic" else neumann
+    zero = jnp.zeros_like(sysm.rhs)
+    p_mg, info_mg = pressure.solve(c, sysm, zero)
+    p_j, info_j = pressure.solve(c.replace(preconditioner="jacobi"), sysm._replace(cell=None), zero)
+    scale = float(jnp.max(jnp.abs(p_j)))
+    np.testing.assert_allclose(p_mg, p_j, atol=1e-6 * scale)
+    assert float(info_mg.residual) <= c.tolerance
+    assert int(info_mg.iterations) < 0.6 * int(info_j.iterations)
