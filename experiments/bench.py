@@ -194,6 +194,7 @@ def _matvecs(system, x, n):
 VARIANTS = {
     "default": {},
     "jacobi": {"preconditioner": "jacobi"},
+    "float32": {"dtype": "float32"},
 }
 
 

@@ -47,11 +47,16 @@ _R = STENCIL // 2
 
 class Hierarchy(NamedTuple):
     """cell (n_active,) int32: level-1 cell of each unknown (n_cells for Dirichlet rows);
+    coupling (25, n_active): the rows of A P by coarse offset (zero on Dirichlet rows);
+    neighbor_cell (25, n_active) int32: where row i reads the coarse value at each offset in
+    the coarse grid padded by 2;
     stencils: per grid level (5, 5, ny, nx) couplings S[a, b, y, x] of cell (y, x) to
     (y + a - 2, x + b - 2) (offsets first: each offset plane is contiguous);
     coarsest_inverse (m, m): the dense inverse of the last level."""
 
     cell: jnp.ndarray
+    coupling: jnp.ndarray
+    neighbor_cell: jnp.ndarray
     stencils: tuple
     coarsest_inverse: jnp.ndarray
 
@@ -155,26 +160,36 @@ def build(config: Config, system) -> Hierarchy:
     free = ~system.dirichlet
     cyx = system.cell
     cell = jnp.where(free, cyx[:, 0] * nx + cyx[:, 1], n_cells)
-    # level 1: sum the fine entries into the 5 x 5 stencil of the row's cell
+    # A P by rows: coupling[o, i] = sum of A_ij over the free j in the cell at offset o
+    # from i's cell (the diagonal in o = centre); a coupling beyond the stencil is lumped
+    # into the coarse diagonal only (see the module docstring)
+    n = free.shape[0]
     j = system.index  # (K, n_active)
     couple = free[None, :] & free[j] & (system.weight != 0)
     d = cyx[j] - cyx[None, :, :]
     in_stencil = jnp.all(jnp.abs(d) <= _R, axis=-1)
-    slot = jnp.where(in_stencil, (d[..., 0] + _R) * STENCIL + (d[..., 1] + _R), _R * STENCIL + _R)
-    value = jnp.where(couple, jnp.where(in_stencil, -system.weight, system.weight), 0.0)
     centre = _R * STENCIL + _R
-    # flat bin (offset, cell); the extra cell n_cells collects the Dirichlet rows
-    seg = jnp.concatenate(
-        [(slot * (n_cells + 1) + cell[None, :]).ravel(), centre * (n_cells + 1) + cell]
-    )
-    val = jnp.concatenate([value.ravel(), jnp.where(free, system.diagonal, 0.0)])
-    s1 = jax.ops.segment_sum(val, seg, num_segments=(n_cells + 1) * STENCIL**2)
-    s1 = s1.reshape(STENCIL, STENCIL, n_cells + 1)[:, :, :n_cells]
-    stencils = [s1.reshape(STENCIL, STENCIL, ny, nx)]
+    slot = jnp.where(in_stencil, (d[..., 0] + _R) * STENCIL + (d[..., 1] + _R), centre)
+    rows = jnp.arange(n, dtype=jnp.int32)
+    coupling = jax.ops.segment_sum(
+        jnp.concatenate(
+            [jnp.where(couple & in_stencil, -system.weight, 0.0).ravel(), system.diagonal]
+        ),
+        jnp.concatenate([(slot * n + rows[None, :]).ravel(), centre * n + rows]),
+        num_segments=STENCIL**2 * n,
+    ).reshape(STENCIL**2, n)
+    coupling = jnp.where(free[None, :], coupling, 0.0)
+    lump = jnp.sum(jnp.where(couple & ~in_stencil, system.weight, 0.0), axis=0)
+    # level 1: A_1 = P^T (A P), summed over the rows of each cell
+    s1 = jax.ops.segment_sum(coupling.at[centre].add(lump).T, cell, num_segments=n_cells + 1)
+    stencils = [s1[:n_cells].T.reshape(STENCIL, STENCIL, ny, nx)]
+    # where row i finds the coarse value at offset o: the grid padded by 2 on each side
+    a, b = np.divmod(np.arange(STENCIL**2), STENCIL)
+    neighbor_cell = (cyx[None, :, 0] + a[:, None]) * (nx + 2 * _R) + cyx[None, :, 1] + b[:, None]
     for shape in shapes[1:]:
         stencils.append(coarsen(stencils[-1], shape))
     inverse = jnp.linalg.inv(_dense(stencils[-1]))
-    return Hierarchy(cell, tuple(stencils), inverse)
+    return Hierarchy(cell, coupling, neighbor_cell.astype(jnp.int32), tuple(stencils), inverse)
 
 
 def _grid_vcycle(config: Config, h: Hierarchy, level: int, r: jnp.ndarray) -> jnp.ndarray:
@@ -199,12 +214,23 @@ def _grid_vcycle(config: Config, h: Hierarchy, level: int, r: jnp.ndarray) -> jn
 
 
 def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray) -> jnp.ndarray:
-    """z = M r: one symmetric V-cycle from the particles (level 0) down to the dense level."""
+    """z = M r: one symmetric V-cycle from the particles (level 0) down to the dense level.
+
+        x1 = omega D^-1 r,  res = r - A x1,  e = V(P^T res),  x2 = x1 + P e,
+        z  = x2 + omega D^-1 (res - (A P) e)
+
+    The last residual r - A x2 = res - (A P) e uses the stored rows of A P (25 gathers from
+    the small coarse vector) instead of a second matvec with A.
+    """
     ny, nx = h.stencils[0].shape[2:]
     omega = config.mg_omega
     x = omega * r / diagonal
     res = r - matvec(x)
     rc = jax.ops.segment_sum(res, h.cell, num_segments=ny * nx + 1)[:-1].reshape(ny, nx)
-    ec = _grid_vcycle(config, h, 0, rc).ravel()
-    x = x + jnp.concatenate([ec, jnp.zeros(1, ec.dtype)])[h.cell]
-    return x + omega * (r - matvec(x)) / diagonal
+    ec = _grid_vcycle(config, h, 0, rc)
+    x = x + jnp.concatenate([ec.ravel(), jnp.zeros(1, ec.dtype)])[h.cell]
+    padded = jnp.pad(ec, _R).ravel()
+    ape = jnp.zeros_like(r)
+    for o in range(STENCIL**2):
+        ape = ape + h.coupling[o] * padded.at[h.neighbor_cell[o]].get(mode="promise_in_bounds")
+    return x + omega * (res - ape) / diagonal
