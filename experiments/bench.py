@@ -193,6 +193,7 @@ def _matvecs(system, x, n):
 # named is the baseline of the speedup column
 VARIANTS = {
     "default": {},
+    "multigrid": {"preconditioner": "multigrid"},
     "jacobi": {"preconditioner": "jacobi"},
     "float32": {"dtype": "float32"},
 }

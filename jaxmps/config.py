@@ -26,6 +26,7 @@ FLUID = 0
 WALL = 1
 DUMMY = 2
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", DUMMY: "dummy"}
+MULTIGRID_FROM = 3000  # active particles from which preconditioner="auto" picks multigrid
 
 
 class StaticArray:
@@ -83,8 +84,11 @@ class Config:
             1e-5 (float32).
         cg_maxiter: iteration cap of the PPE solve.
         preconditioner: of the PPE's CG: "multigrid" (one V-cycle of a geometric-aggregation
-            hierarchy, jaxmps.multigrid: the iteration count stays ~25-35 from 1k to 20k
-            particles) or "jacobi" (diagonal; iterations grow like the depth in particles).
+            hierarchy, jaxmps.multigrid: ~20-35 iterations from 1k to 20k fluid particles),
+            "jacobi" (diagonal: iterations grow like the depth in particles, 75 at 1k, 160 at
+            5k, 300 at 20k) or "auto" (multigrid from MULTIGRID_FROM active particles on; below
+            it Jacobi's cheaper iterations win: at 1k fluid a solve took 3.4 ms with Jacobi
+            and 6.5 ms with multigrid, at 5k 60 ms and 33 ms).
         mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian / 2 keeps
             every MPS coupling inside the coarse stencil).
         mg_coarsest: coarsen by 2 x 2 until at most this many cells, then solve densely.
@@ -129,7 +133,7 @@ class Config:
     compressibility: float = 0.45e-9
     cg_tol: float | None = None
     cg_maxiter: int = 2000
-    preconditioner: str = "multigrid"
+    preconditioner: str = "auto"
     mg_cell: float = 6.0
     mg_coarsest: int = 64
     mg_omega: float = 0.9
@@ -169,7 +173,7 @@ class Config:
             "density_reference": ("start", "star"),
             "wall_condition": ("classic", "neumann"),
             "neighbor_search": ("cell", "fine"),
-            "preconditioner": ("jacobi", "multigrid"),
+            "preconditioner": ("auto", "jacobi", "multigrid"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -192,6 +196,13 @@ class Config:
     def n_active(self) -> int:
         """Particles with a pressure unknown: fluid and wall."""
         return self.n_fluid + self.n_wall
+
+    @property
+    def multigrid(self) -> bool:
+        """Whether the PPE is preconditioned by multigrid (see `preconditioner`)."""
+        if self.preconditioner == "auto":
+            return self.n_active >= MULTIGRID_FROM
+        return self.preconditioner == "multigrid"
 
     @property
     def n_total(self) -> int:

@@ -96,7 +96,7 @@ def assemble(
     (target, weight, constant) from `boundary.neumann_couplings`, dummy columns couple to
     their wall particle and the constants of the wall extrapolation join the right-hand side.
     `position` (the positions the pairs were computed at) places the unknowns in the
-    multigrid cells; it is needed only with Config.preconditioner = "multigrid".
+    multigrid cells; it is needed only when Config.multigrid is on.
     """
     coef = operators.laplacian_coefficient(config)
     if neumann is None:
@@ -113,7 +113,7 @@ def assemble(
     rows = jnp.arange(config.n_active, dtype=target.dtype)[:, None]
     target = jnp.where(w != 0, target, rows)  # in bounds: dummies carry no unknown
     cell = None
-    if config.preconditioner == "multigrid":
+    if config.multigrid:
         if position is None:
             raise ValueError("the multigrid preconditioner needs the positions of the unknowns")
         cell = multigrid.particle_cells(config, position[: config.n_active])
@@ -176,7 +176,7 @@ def preconditioner(config: Config, system: PPE) -> Callable:
     """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.multigrid), both
     fixed symmetric positive definite operators built from the (non-differentiated) system."""
     inv_diag = 1.0 / system.diagonal
-    if config.preconditioner == "jacobi":
+    if not config.multigrid:
         return lambda r: inv_diag * r
     hierarchy = multigrid.build(config, system)
     matvec = functools.partial(apply, system)

@@ -40,8 +40,8 @@ def test_dummy_pressure_follows_hydrostatic_balance():
     )
 
 
-def _neumann_system(jit_step, steps=30):
-    s = scenes.dam_break(l0=0.146 / 8, wall_condition="neumann")
+def _neumann_system(jit_step, steps=30, **options):
+    s = scenes.dam_break(l0=0.146 / 8, wall_condition="neumann", **options)
     c, params, state = s.config, s.params, s.state
     for _ in range(steps):
         state, diag = jit_step(c, params, state)

@@ -17,13 +17,13 @@ def _dense(fn, n):
 
 @pytest.fixture(scope="module")
 def classic(jit_step):
-    c, _, sysm, _ = classic_system(jit_step)
-    return c, sysm
+    c, params, sysm, _ = classic_system(jit_step, preconditioner="multigrid")
+    return c, sysm, params
 
 
 @pytest.fixture(scope="module")
 def neumann(jit_step):
-    return _neumann_system(jit_step)
+    return _neumann_system(jit_step, preconditioner="multigrid")
 
 
 def test_coarsening_is_the_galerkin_product():
@@ -44,7 +44,8 @@ def test_coarsening_is_the_galerkin_product():
 
 @pytest.mark.parametrize("kind", ["classic", "neumann"])
 def test_vcycle_is_symmetric_positive_definite(kind, classic, neumann):
-    c, sysm = classic if kind == "classic" else neumann
+    c, sysm = classic[:2] if kind == "classic" else neumann
+    assert c.multigrid and sysm.cell is not None
     n = sysm.rhs.shape[0]
     m = _dense(pressure.preconditioner(c, sysm), n)
     np.testing.assert_allclose(m, m.T, atol=1e-9 * np.abs(m).max())
@@ -54,7 +55,7 @@ def test_vcycle_is_symmetric_positive_definite(kind, classic, neumann):
 
 @pytest.mark.parametrize("kind", ["classic", "neumann"])
 def test_multigrid_cg_same_solution_fewer_iterations(kind, classic, neumann):
-    c, sysm = classic if kind == "classic" else neumann
+    c, sysm = classic[:2] if kind == "classic" else neumann
     zero = jnp.zeros_like(sysm.rhs)
     p_mg, info_mg = pressure.solve(c, sysm, zero)
     p_j, info_j = pressure.solve(c.replace(preconditioner="jacobi"), sysm._replace(cell=None), zero)
@@ -62,3 +63,27 @@ def test_multigrid_cg_same_solution_fewer_iterations(kind, classic, neumann):
     np.testing.assert_allclose(p_mg, p_j, atol=1e-6 * scale)
     assert float(info_mg.residual) <= c.tolerance
     assert int(info_mg.iterations) < 0.6 * int(info_j.iterations)
+
+
+def test_implicit_gradient_through_the_multigrid_solve(classic):
+    """b is proportional to gamma and A does not depend on it: d(sum p)/d gamma = sum p / gamma
+    (the adjoint solve runs the same multigrid-preconditioned CG)."""
+    c, sysm, params = classic
+
+    def total(gamma):
+        b = sysm.rhs * (gamma / params.gamma)
+        p, _ = pressure.solve(c, sysm._replace(rhs=b), jnp.zeros_like(b))
+        return jnp.sum(p)
+
+    g = jax.grad(total)(params.gamma)
+    assert float(g) == pytest.approx(float(total(params.gamma) / params.gamma), rel=1e-6)
+
+
+def test_auto_picks_multigrid_only_for_large_scenes():
+    from jaxmps import scenes
+
+    small = scenes.dam_break(l0=0.146 / 8).config
+    assert small.preconditioner == "auto" and not small.multigrid
+    assert small.replace(preconditioner="multigrid").multigrid
+    with pytest.raises(ValueError, match="preconditioner"):
+        small.replace(preconditioner="ilu")

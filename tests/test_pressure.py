@@ -13,9 +13,9 @@ def system(jit_step):
     return classic_system(jit_step)
 
 
-def classic_system(jit_step):
+def classic_system(jit_step, **options):
     """(config, params, PPE, state) of a collapsing dam break at a/8 after 40 steps."""
-    s = scenes.dam_break(l0=0.146 / 8)
+    s = scenes.dam_break(l0=0.146 / 8, **options)
     c, params, state = s.config, s.params, s.state
     for _ in range(40):  # a real, disordered configuration: the column is collapsing
         state, diag = jit_step(c, params, state)
