@@ -17,8 +17,9 @@ Forward rows (per size and method), all in one process:
   starting state of every timed repeat, so each repeat does the same work); ms_per_step: the
   median over `repeats` chunks / steps; flags must be 0 (else capacities are grown and retried);
 - the split, by jitting the pieces separately on the state the timed chunks start from:
-  * search_ms: `jax.jit(neighbors.build)` on its positions, times (1 + mean extra searches per
-    step, Diagnostics.rebuilt) — the step searches once per step plus its `lax.cond` refreshes;
+  * search_ms: `jax.jit(neighbors.build)` on its positions, times the mean number of searches
+    per step (Diagnostics.rebuilt: the rollout carries the table and searches only when some
+    particle has moved more than skin/2 since it was built);
   * ppe: the PPE system of that state is captured by running `step.step` once with
     `pressure.solve` wrapped (the wrapper returns the system it was given), then
     `jax.jit(pressure.solve)` is timed on it: ms_per_cg_iter = that time / its iterations;
@@ -257,7 +258,7 @@ def bench_forward(
     t_mv = median_time(lambda: _matvecs(system, xv, n_mv), max(5, repeats)) / n_mv
 
     ms_iter = 1e3 * t_solve / iters
-    search_ms = 1e3 * t_build * (1.0 + rebuilt)
+    search_ms = 1e3 * t_build * rebuilt
     ppe_ms = ms_iter * cg_mean
     k, na = system.index.shape
     bytes_iter = na * k * (4 + 8 + 8) + 12 * 8 * na
@@ -300,8 +301,10 @@ def bench_forward(
 # ---------------------------------------------------------------- gradients
 
 
-def bench_grad(size: str, method: str, steps: int, checkpoint: int) -> list[dict]:
-    scene = make_scene(size, method)
+def bench_grad(
+    size: str, method: str, steps: int, checkpoint: int, variant: str = "default"
+) -> list[dict]:
+    scene = make_scene(size, method, **VARIANTS[variant])
     c = scene.config
     rho_g_h = 1000.0 * 9.81 * 2 * A
 
@@ -331,6 +334,7 @@ def bench_grad(size: str, method: str, steps: int, checkpoint: int) -> list[dict
             dict(
                 size=size,
                 method=method,
+                variant=variant,
                 fluid=c.n_fluid,
                 steps=steps,
                 run=name,
@@ -510,7 +514,7 @@ def main() -> None:
     grad = []
     for size in args.grad_sizes:
         for method in args.methods:
-            grad += bench_grad(size, method, args.grad_steps, 20)
+            grad += bench_grad(size, method, args.grad_steps, 20, args.variants[0])
     if grad:
         write_table(f"bench{tag}_grad", grad)
 

@@ -12,7 +12,9 @@
 
 A neighbour table built at positions x_t stays exact while no particle has moved more than
 skin/2 from x_t; whenever one has, the search runs again (`lax.cond`, so only when needed).
-Only fluid particles move; wall and dummy particles stay where the scene put them.
+`rollout_steps` carries the table from step to step (a Verlet list: most steps of a slow flow
+search not at all); `step` alone searches at x^n. Only fluid particles move; wall and dummy
+particles stay where the scene put them.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ class Diagnostics(NamedTuple):
     density_max: jnp.ndarray  # max n*/n0 over fluid particles (clustering shows here)
     max_neighbors: jnp.ndarray
     max_row: jnp.ndarray
-    rebuilt: jnp.ndarray  # extra neighbour searches within the step (0 normally)
+    rebuilt: jnp.ndarray  # neighbour searches in the step (0: the last table was still exact)
     max_displacement: jnp.ndarray  # max |x* - x_table| / l0 after the collision step
     flags: jnp.ndarray
     probes: jnp.ndarray  # (P,) values of config.probes after the step
@@ -63,7 +65,7 @@ def _max_shift(config: Config, x: jnp.ndarray, ref: jnp.ndarray) -> jnp.ndarray:
 
 def _search(config: Config, x: jnp.ndarray) -> _Search:
     table, stats = neighbors.build(config, x)
-    return _Search(table, x, stats.flags, stats.max_count, stats.max_row, jnp.asarray(0))
+    return _Search(table, x, stats.flags, stats.max_count, stats.max_row, jnp.asarray(1))
 
 
 def _refresh(config: Config, s: _Search, x: jnp.ndarray) -> _Search:
@@ -115,12 +117,21 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
+    new_state, _, diag = advance(config, params, state, _search(config, state.position))
+    return new_state, diag
+
+
+def advance(
+    config: Config, params: Params, state: State, search: _Search
+) -> tuple[State, _Search, Diagnostics]:
+    """`step` with the neighbour table of an earlier step (searched again if no longer exact
+    at x^n): (config, params, state, table) -> (state, table, diagnostics)."""
     nf, na = config.n_fluid, config.n_active
     dt = params.dt
     x0, u0 = state.position, state.velocity
 
     # 1. neighbours
-    search = _search(config, x0)
+    search = _refresh(config, search, x0)
 
     # 2. explicit viscosity + body force
     pairs_n = operators.pairs(config, x0, search.table)
@@ -221,9 +232,21 @@ def step(config: Config, params: Params, state: State) -> tuple[State, Diagnosti
         flags=flags,
         probes=_measure_probes(config, new_state),
     )
-    return new_state, diag
+    return new_state, search, diag
 
 
 def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
-    """lax.scan of `step` over n_steps: (final state, stacked Diagnostics)."""
-    return jax.lax.scan(lambda s, _: step(config, params, s), state, None, length=n_steps)
+    """lax.scan of the step over n_steps: (final state, stacked Diagnostics).
+
+    The neighbour table is searched at the start and carried through the scan, searched again
+    only in the steps where some particle has moved more than skin/2 from where it was built.
+    """
+
+    def body(carry, _):
+        new_state, search, diag = advance(config, params, *carry)
+        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt))), diag
+
+    (final, _), diags = jax.lax.scan(
+        body, (state, _search(config, state.position)), None, length=n_steps
+    )
+    return final, diags
