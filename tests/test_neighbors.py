@@ -110,3 +110,23 @@ def test_fine_stencil_covers_the_search_circle():
             gap = np.hypot(max(abs(dx) - 1, 0), max(abs(dy) - 1, 0))
             if gap < reach:
                 assert dy in rows and abs(dx) <= rows[dy]
+
+
+def test_rollout_reuses_the_table_and_matches_a_fresh_search_every_step(jit_step):
+    """The carried (Verlet) table is searched again only when needed, and the trajectory equals
+    stepping with a new search every step (up to the order of the sums)."""
+    from jaxmps import scenes
+    from jaxmps.rollout import run_steps
+
+    s = scenes.dam_break(l0=0.146 / 8)
+    c = s.config.replace(row_capacity=24)  # room for the collapse (the scene sizes it at rest)
+    n = 60
+    final, diag = run_steps(c, s.params, s.state, n)
+    state = s.state
+    for _ in range(n):
+        state, _ = jit_step(c, s.params, state)
+    searches = np.asarray(diag.rebuilt)
+    assert searches[0] == 1 and 0 < searches.sum() < n  # reused, and rebuilt when needed
+    assert int(np.bitwise_or.reduce(np.asarray(diag.flags))) == 0
+    gap = np.abs(np.asarray(final.position) - np.asarray(state.position)).max()
+    assert gap < 1e-9 * c.l0
