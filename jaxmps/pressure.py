@@ -130,7 +130,7 @@ def apply(system: PPE, x: jnp.ndarray) -> jnp.ndarray:
     x_free = jnp.where(system.dirichlet, 0.0, x)
     out = system.diagonal * x
     for k in range(system.index.shape[0]):
-        out = out - system.weight[k] * x_free.at[system.index[k]].get(mode="promise_in_bounds")
+        out = out - system.weight[k] * x_free.at[system.index[k]].get(mode="clip")
     return jnp.where(system.dirichlet, x, out)
 
 
