@@ -1,3 +1,6 @@
+import gc
+import os
+
 import jax
 import numpy as np
 import pytest
@@ -27,6 +30,23 @@ def fluid_only_config(x, l0: float, **overrides):
         n_fluid=len(x), n_wall=0, n_dummy=0, l0=l0, domain_lo=(-0.5, -0.5), domain_hi=(2.1, 2.1)
     )
     return Config(**{**base, **overrides})
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs():
+    """Free the compiled programs after a test module once the process holds many.
+
+    XLA:CPU maps ~1,500 memory regions per compiled rollout and Linux allows 65,530 per
+    process (vm.max_map_count): without this the full suite aborts inside the compiler
+    (measured: 621 maps at start, +1,500 per compiled dam-break rollout; jax.clear_caches()
+    brings them back to ~700)."""
+    yield
+    maps = "/proc/self/maps"
+    if os.path.exists(maps):
+        with open(maps) as f:
+            if sum(1 for _ in f) > 30_000:
+                jax.clear_caches()
+                gc.collect()
 
 
 @pytest.fixture(scope="session")
