@@ -510,6 +510,11 @@ def main() -> None:
                 forward.append(row)
                 print(row, flush=True)
     write_table(f"bench{tag}_forward", forward)
+    summary_keys = (
+        "size method variant fluid compile_s ms_per_step ps_per_s speedup cg_iter_mean "
+        "ms_per_cg_iter search_ms rebuilt_per_step ppe_ms rest_ms ppe_frac ns_per_particle_step"
+    ).split()
+    write_table(f"bench{tag}_summary", [{k: r[k] for k in summary_keys} for r in forward])
 
     grad = []
     for size in args.grad_sizes:

@@ -21,7 +21,9 @@ def test_capacity_overflow_regrows_and_gives_the_same_answer(tmp_path):
         s.meta,
     )
     r = jaxmps.simulate(small, 0.02, progress=False, save_every=5, out=tmp_path)
-    assert r.summary["regrows"] >= 2
+    # grown at least once (the carried neighbour table reports the row and K needs of one
+    # search together, so one regrow may fix both)
+    assert r.summary["regrows"] >= 1
     assert r.summary["max_neighbors"] >= int(ref.diagnostics["max_neighbors"].max())
     np.testing.assert_allclose(r.positions, ref.positions, rtol=0, atol=1e-12)
     assert io.load(tmp_path / "result.h5").status == "complete"
