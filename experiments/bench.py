@@ -536,7 +536,8 @@ def main() -> None:
             try:
                 peers.append(bench_pysph(args.pysph, dx, args.pysph_steps))
             except (RuntimeError, OSError) as e:
-                peers.append(dict(code="PySPH 1.0b2 IISPH (serial)", dx=dx, error=str(e)[:300]))
+                error = " ".join(str(e).replace("|", "/").split())  # one table cell
+                peers.append(dict(code="PySPH 1.0b2 IISPH (serial)", dx=dx, error=error[:300]))
             print(peers[-1], flush=True)
     else:
         peers.append(dict(code="PySPH", error=f"not run: no --pysph and no {DEFAULT_PYSPH}"))
