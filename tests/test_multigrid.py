@@ -8,7 +8,7 @@ import pytest
 
 from jaxmps import multigrid, pressure
 from tests.test_boundary import _neumann_system
-from tests.test_pressure import classic_system
+from tests.test_pressure import check_implicit_gradient, classic_system
 
 
 def _dense(fn, n):
@@ -66,17 +66,9 @@ def test_multigrid_cg_same_solution_fewer_iterations(kind, classic, neumann):
 
 
 def test_implicit_gradient_through_the_multigrid_solve(classic):
-    """b is proportional to gamma and A does not depend on it: d(sum p)/d gamma = sum p / gamma
-    (the adjoint solve runs the same multigrid-preconditioned CG)."""
+    """The adjoint solve runs the same multigrid-preconditioned CG."""
     c, sysm, params = classic
-
-    def total(gamma):
-        b = sysm.rhs * (gamma / params.gamma)
-        p, _ = pressure.solve(c, sysm._replace(rhs=b), jnp.zeros_like(b))
-        return jnp.sum(p)
-
-    g = jax.grad(total)(params.gamma)
-    assert float(g) == pytest.approx(float(total(params.gamma) / params.gamma), rel=1e-6)
+    check_implicit_gradient(c, params, sysm)
 
 
 def test_auto_picks_multigrid_only_for_large_scenes():

@@ -63,9 +63,13 @@ def test_pcg_solution_matches_dense_solve_and_reports_convergence(system):
 
 
 def test_implicit_gradient_through_solve(system):
-    c, params, sysm, state = system
+    c, params, sysm, _ = system
+    check_implicit_gradient(c, params, sysm)
 
-    # b is proportional to gamma and A does not depend on it, so d(sum p)/d gamma = sum p / gamma
+
+def check_implicit_gradient(c, params, sysm):
+    """b is proportional to gamma and A does not depend on it: d(sum p)/d gamma = sum p / gamma."""
+
     def total(gamma):
         b = sysm.rhs * (gamma / params.gamma)
         p, _ = pressure.solve(c, sysm._replace(rhs=b), jnp.zeros_like(b))
