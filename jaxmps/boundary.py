@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import kernels, operators
+from jaxmps import kernels
 from jaxmps.config import Config
 from jaxmps.operators import Pairs
 
@@ -91,7 +91,7 @@ def mapped_index(config: Config, index: jnp.ndarray) -> jnp.ndarray:
 def neumann_couplings(
     config: Config, p: Pairs, position: jnp.ndarray, offsets: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """(target (K, n_active), weight (K, n_active), constant (n_active,)) of the Neumann PPE.
+    """(target (n_active, K), weight (n_active, K), constant (n_active,)) of the Neumann PPE.
 
     Row a, column k couples q_a to q_target with weight W (before the factor 2d/(lambda0 n0));
     `constant` is sum_k w_ak c_k - sum_{k, d in D(a)} w(|r_d - r_b|) c_d, to be added to b.
@@ -100,23 +100,21 @@ def neumann_couplings(
     re = config.re_laplacian * config.l0
     target = mapped_index(config, p.index)
     c_full = jnp.concatenate([jnp.zeros(na, offsets.dtype), offsets])
-    w = p.w_laplacian  # (K, n_active)
-    constant = jnp.zeros(na, offsets.dtype)
-    for k in range(p.index.shape[0]):
-        constant = constant + w[k] * operators.slot_values(c_full, p.index[k])
+    w = p.w_laplacian
+    constant = jnp.sum(w * c_full[p.index], axis=1)
     # wall rows: couplings of their own dummies to the active neighbours b
     dummies = jnp.asarray(config.wall_dummies.array)  # (n_wall, L)
     has = dummies >= 0
     d_idx = jnp.where(has, dummies, 0)
-    col = p.index[:, nf:]  # (K, n_wall)
-    col_active = (p.dist[:, nf:] > 0) & (col < na)
-    sep = position[d_idx][None, :, :, :] - position[col][:, :, None, :]  # (K, n_wall, L, 2)
+    col = p.index[nf:]  # (n_wall, K)
+    col_active = (p.dist[nf:] > 0) & (col < na)
+    sep = position[d_idx][:, None, :, :] - position[col][:, :, None, :]  # (n_wall, K, L, 2)
     d2 = jnp.sum(sep * sep, axis=-1)
     dist = jnp.where(d2 > 0, jnp.sqrt(jnp.where(d2 > 0, d2, 1.0)), 0.0)
-    extra = kernels.weight(dist, re) * (has[None, :, :] & col_active[..., None])
+    extra = kernels.weight(dist, re) * (has[:, None, :] & col_active[..., None])
     c_d = jnp.where(has, c_full[d_idx], 0.0)
-    weight = w.at[:, nf:].add(jnp.sum(extra, axis=-1))
-    constant = constant.at[nf:].add(-jnp.sum(extra * c_d[None, :, :], axis=(0, 2)))
+    weight = w.at[nf:].add(jnp.sum(extra, axis=-1))
+    constant = constant.at[nf:].add(-jnp.sum(extra * c_d[:, None, :], axis=(1, 2)))
     # a row's own dummies map onto the row itself: no coupling, only their constant
-    weight = jnp.where(target == jnp.arange(na)[None, :], 0.0, weight)
+    weight = jnp.where(target == jnp.arange(na)[:, None], 0.0, weight)
     return target, weight, constant

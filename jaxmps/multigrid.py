@@ -232,5 +232,5 @@ def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray)
     padded = jnp.pad(ec, _R).ravel()
     ape = jnp.zeros_like(r)
     for o in range(STENCIL**2):
-        ape = ape + h.coupling[o] * padded.at[h.neighbor_cell[o]].get(mode="promise_in_bounds")
+        ape = ape + h.coupling[o] * padded.at[h.neighbor_cell[o]].get(mode="clip")
     return x + omega * (res - ape) / diagonal

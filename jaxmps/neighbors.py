@@ -1,4 +1,4 @@
-"""Fixed-capacity cell list and a dense (K, N_active) neighbour table.
+"""Fixed-capacity cell list and a dense (N_active, K) neighbour table.
 
 Two cell links share one implementation (Config.neighbor_search):
 - "cell", the traditional one (Koshizuka & Oka): cells of size r_s = search radius; the
@@ -52,9 +52,8 @@ def describe_errors(flags: int) -> list[str]:
 
 
 class NeighborTable(NamedTuple):
-    """index (K, n_active) int32: neighbour ids by slot, padded with the row's own id
-    (column-major: slot k of every row is one contiguous vector, see operators.slot_values);
-    mask (K, n_active) bool: which slots hold real neighbours;
+    """index (n_active, K) int32: neighbour ids, padded with the row's own id;
+    mask (n_active, K) bool: which columns are real neighbours;
     count (n_active,) int32: neighbours within the search radius (may exceed K on overflow)."""
 
     index: jnp.ndarray
@@ -140,4 +139,4 @@ def build(config: Config, position: jnp.ndarray) -> tuple[NeighborTable, SearchS
         | jnp.where(max_count > k_max, NEIGHBOR_OVERFLOW, 0)
         | jnp.where(jnp.any(outside), OUT_OF_DOMAIN, 0)
     ).astype(jnp.int32)
-    return NeighborTable(index.T, mask.T, count), SearchStats(flags, max_count, max_row)
+    return NeighborTable(index, mask, count), SearchStats(flags, max_count, max_row)

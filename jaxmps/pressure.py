@@ -108,30 +108,29 @@ def assemble(
         w = coef * weight
         extra = coef * constant
     shift = config.compressibility * params.rho / params.dt**2
-    diagonal = jnp.where(dirichlet, 1.0, jnp.sum(w, axis=0) + shift)
+    diagonal = jnp.where(dirichlet, 1.0, jnp.sum(w, axis=1) + shift)
     rhs = jnp.where(dirichlet, 0.0, source + extra)
-    rows = jnp.arange(config.n_active, dtype=target.dtype)[None, :]
+    rows = jnp.arange(config.n_active, dtype=target.dtype)[:, None]
     target = jnp.where(w != 0, target, rows)  # in bounds: dummies carry no unknown
     cell = None
     if config.multigrid:
         if position is None:
             raise ValueError("the multigrid preconditioner needs the positions of the unknowns")
         cell = multigrid.particle_cells(config, position[: config.n_active])
-    return PPE(target, w, dirichlet, diagonal, rhs, cell)
+    return PPE(target.T, w.T, dirichlet, diagonal, rhs, cell)
 
 
 def apply(system: PPE, x: jnp.ndarray) -> jnp.ndarray:
     """A x: diagonal x_i - sum_j w_ij x~_j on unknown rows, x_i on Dirichlet rows.
 
-    Written as one gather per neighbour slot, summed in a Python loop
-    (`operators.slot_values`): XLA then fuses the K gathers and the sum into a single pass
-    over the rows (measured 4-5x faster on CPU than gathering the (n, K) block at once, which
-    is materialised before the reduction).
+    Written as one gather per neighbour slot, summed in a Python loop: XLA then fuses the K
+    gathers and the sum into a single pass over the rows (measured 4-5x faster on CPU than
+    gathering the (n, K) block at once, which is materialised before the reduction).
     """
     x_free = jnp.where(system.dirichlet, 0.0, x)
     out = system.diagonal * x
     for k in range(system.index.shape[0]):
-        out = out - system.weight[k] * operators.slot_values(x_free, system.index[k])
+        out = out - system.weight[k] * x_free.at[system.index[k]].get(mode="clip")
     return jnp.where(system.dirichlet, x, out)
 
 

@@ -28,21 +28,20 @@ def shift(
     config: Config, p: Pairs, surface: jnp.ndarray, u_max: jnp.ndarray, coefficient, dt
 ) -> jnp.ndarray:
     """The shift dr (n_fluid, 2) of the fluid particles, from pairs at their current positions."""
-    nf, na = config.n_fluid, config.n_active
-    dist, r, index = p.dist[:, :nf], p.r[:, :, :nf], p.index[:, :nf]  # slots x fluid rows
+    nf = config.n_fluid
+    dist = p.dist[:nf]
     near = (dist > 0) & (dist < config.re_density * config.l0)
     safe = jnp.where(near, dist, 1.0)
-    count = jnp.sum(near, axis=0)
-    rbar = jnp.sum(jnp.where(near, dist, 0.0), axis=0) / jnp.maximum(count, 1)
+    count = jnp.sum(near, axis=1)
+    rbar = jnp.sum(jnp.where(near, dist, 0.0), axis=1) / jnp.maximum(count, 1)
     # r_ij = r_i - r_j = -(pairs.r)
-    inv3 = jnp.where(near, 1.0 / safe**3, 0.0)
-    push = -jnp.stack([jnp.sum(r[c] * inv3, axis=0) for c in range(2)], axis=-1)
+    push = -jnp.sum(jnp.where(near[..., None], p.r[:nf] / safe[..., None] ** 3, 0.0), axis=1)
     dr = coefficient * (rbar**2 * u_max * dt)[:, None] * push
     # near the surface: tangential part only
-    on_surface = surface[jnp.minimum(index, na - 1)] & (index < na)
-    near_surface = jnp.any(near & on_surface, axis=0)
-    w = p.w_density[:, :nf]
-    outward = -jnp.stack([jnp.sum(r[c] * w, axis=0) for c in range(2)], axis=-1)
+    surface_nbr = near & (p.index[:nf] < config.n_active)
+    surface_nbr = surface_nbr & surface[jnp.clip(p.index[:nf], 0, config.n_active - 1)]
+    near_surface = jnp.any(surface_nbr, axis=1)
+    outward = -jnp.sum(p.r[:nf] * p.w_density[:nf, :, None], axis=1)
     o2 = jnp.sum(outward * outward, axis=1)
     normal = outward / jnp.where(o2 > 0, jnp.sqrt(jnp.where(o2 > 0, o2, 1.0)), 1.0)[:, None]
     tangential = dr - jnp.sum(dr * normal, axis=1, keepdims=True) * normal

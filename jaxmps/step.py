@@ -95,20 +95,16 @@ def collide(
     pairs at once; positions follow: x_i += dt du_i.
     """
     nf = config.n_fluid
-    vi = velocity[:nf]
-    du = jnp.zeros_like(vi)  # one (n, 2) accumulator (see operators.pressure_gradient)
-    for k in range(p.index.shape[0]):
-        idx, dist = p.index[k, :nf], p.dist[k, :nf]
-        close = (dist > 0) & (dist < config.collision_distance * config.l0)
-        safe = jnp.where(close, dist, 1.0)
-        nx, ny = p.r[0, k, :nf] / safe, p.r[1, k, :nf] / safe
-        dv = vi - operators.slot_values(velocity, idx)
-        v_n = dv[:, 0] * nx + dv[:, 1] * ny
-        mass_share = jnp.where(idx < nf, 0.5, 1.0)
-        kick = jnp.where(
-            close & (v_n > 0), (1 + config.collision_restitution) * mass_share * v_n, 0
-        )
-        du = du - jnp.stack([kick * nx, kick * ny], axis=-1)
+    idx, r, dist = p.index[:nf], p.r[:nf], p.dist[:nf]
+    close = (dist > 0) & (dist < config.collision_distance * config.l0)
+    n = r / jnp.where(close, dist, 1.0)[..., None]
+    v_n = jnp.sum((velocity[:nf, None, :] - velocity[idx]) * n, axis=-1)
+    hit = close & (v_n > 0)
+    mass_share = jnp.where(idx < nf, 0.5, 1.0)
+    du = -jnp.sum(
+        jnp.where(hit, (1.0 + config.collision_restitution) * mass_share * v_n, 0.0)[..., None] * n,
+        axis=1,
+    )
     return position.at[:nf].add(dt * du), velocity.at[:nf].add(du)
 
 

@@ -18,7 +18,7 @@ def brute_force(position, n_active: int, radius: float) -> list[list[int]]:
 
 
 def table_sets(table) -> list[list[int]]:
-    index, mask = np.asarray(table.index).T, np.asarray(table.mask).T  # (n_active, K) rows
+    index, mask = np.asarray(table.index), np.asarray(table.mask)
     return [sorted(index[i][mask[i]].tolist()) for i in range(index.shape[0])]
 
 

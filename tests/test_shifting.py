@@ -37,7 +37,7 @@ def test_perturbed_lattice_moves_towards_regular():
 
     def disorder(pos):
         c, p = _setup(pos)
-        close = np.where(np.asarray(p.dist) > 0, np.asarray(p.dist), np.inf).min(axis=0)
+        close = np.where(np.asarray(p.dist) > 0, np.asarray(p.dist), np.inf).min(axis=1)
         return np.std(close[inner])
 
     before = disorder(x)
