@@ -1,5 +1,7 @@
 """Differentiable rollouts: gradients against finite differences, checkpointing, calibration."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -46,23 +48,28 @@ def test_gradient_matches_central_differences(method):
     assert float(grad_g) == pytest.approx(float(fd_g), rel=1e-3, abs=1e-6)
 
 
-def test_checkpointed_rollout_equals_the_plain_one():
+@functools.cache
+def _value_and_grad(n=20, checkpoint=None, truncate=None):
+    """(loss, d loss / d amplitude) of the sun sloshing loss, one compile per variant (the
+    plain rollout is shared by the checkpoint and truncation tests)."""
     s = _scene()
     a, g = jnp.asarray(0.01), s.params.gamma
-    plain, ckpt = _loss(s, 20), _loss(s, 20, checkpoint=5)
-    assert float(plain(a, g)) == pytest.approx(float(ckpt(a, g)), rel=1e-12)
-    np.testing.assert_allclose(jax.grad(plain)(a, g), jax.grad(ckpt)(a, g), rtol=1e-10)
+    value, grad = jax.value_and_grad(_loss(s, n, checkpoint, truncate))(a, g)
+    return float(value), float(grad)
+
+
+def test_checkpointed_rollout_equals_the_plain_one():
+    plain, ckpt = _value_and_grad(), _value_and_grad(checkpoint=5)
+    assert plain[0] == pytest.approx(ckpt[0], rel=1e-12)
+    assert plain[1] == pytest.approx(ckpt[1], rel=1e-10)
 
 
 def test_truncated_backpropagation_keeps_values_and_cuts_only_across_windows():
-    s = _scene()
-    a, g = jnp.asarray(0.01), s.params.gamma
-    plain, one_window, windows = _loss(s, 20), _loss(s, 20, truncate=20), _loss(s, 20, truncate=5)
-    assert float(windows(a, g)) == pytest.approx(float(plain(a, g)), rel=1e-12)
-    exact = jax.grad(plain)(a, g)
-    np.testing.assert_allclose(jax.grad(one_window)(a, g), exact, rtol=1e-10)
-    cut = jax.grad(windows)(a, g)
-    assert np.all(np.isfinite(cut)) and not np.allclose(cut, exact, rtol=1e-6)
+    plain, one_window = _value_and_grad(), _value_and_grad(truncate=20)
+    windows = _value_and_grad(truncate=5)
+    assert windows[0] == pytest.approx(plain[0], rel=1e-12)
+    assert one_window[1] == pytest.approx(plain[1], rel=1e-10)
+    assert np.isfinite(windows[1]) and windows[1] != pytest.approx(plain[1], rel=1e-6)
 
 
 def test_twin_calibration_recovers_the_amplitude():
