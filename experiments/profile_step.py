@@ -1,0 +1,125 @@
+"""Where the compiled step spends its time, by source line (XLA:CPU profiler).
+
+    python experiments/profile_step.py [--size 5k] [--method sun] [--steps 10] [--top 30]
+
+Compiles the benchmark's dam break (`bench.make_scene`) as one `run_steps` chunk, warms it up,
+runs it once under `jax.profiler.trace(create_perfetto_trace=True)`, and attributes every
+executed thunk (fusion, gather, scatter, ...) to the jaxmps source line it came from, through
+the stack-frame tables (FileNames / FileLocations / StackFrames, `stack_frame_id=`) of the
+optimised HLO. Prints and writes `results/profile_step_<size>_<method>.{md,csv}`: ms per step
+per source line (innermost jaxmps frame and its caller), thunk count per step, share.
+
+Read it as a ranking, not a measurement: the profiler adds a cost to each of the ~1,000 thunks
+of a step (5k sun: 59-63 ms per step attributed against 53-63 ms unprofiled on this machine),
+and a line's cost inside the step can differ from the same code timed alone. Session 4 found
+that acting on it can give nothing: on an experimental build it put ~23 ms per step in the
+multigrid build, rewriting those lines made the step no faster. Confirm any lead by timing the
+step itself (bench.py --variants, or alternating builds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import glob
+import gzip
+import json
+import os
+import re
+import sys
+import tempfile
+
+import jax
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _table import write_table  # noqa: E402
+from bench import make_scene  # noqa: E402
+
+from jaxmps.rollout import run_steps  # noqa: E402
+
+_SECTIONS = ("FileNames", "FunctionNames", "FileLocations", "StackFrames")
+
+
+def source_lines(hlo: str) -> dict[str, str]:
+    """Instruction name -> 'file:line (function) < caller' from the HLO's stack-frame tables."""
+    tables = {name: {} for name in _SECTIONS}
+    section = None
+    for line in hlo.splitlines():
+        if line.strip() in _SECTIONS:
+            section = line.strip()
+            continue
+        m = re.match(r"(\d+) (.*)", line)
+        if section and m:
+            tables[section][int(m.group(1))] = m.group(2)
+        elif line.strip():
+            section = None
+    files = {k: v.strip('"').split("/")[-1] for k, v in tables["FileNames"].items()}
+    funcs = {k: v.strip('"') for k, v in tables["FunctionNames"].items()}
+    where = {}
+    for k, v in tables["FileLocations"].items():
+        m = re.search(r"file_name_id=(\d+) function_name_id=(\d+) line=(\d+)", v)
+        where[k] = f"{files[int(m.group(1))]}:{m.group(3)} ({funcs[int(m.group(2))]})"
+    frames = {}
+    for k, v in tables["StackFrames"].items():
+        m = re.search(r"file_location_id=(\d+) parent_frame_id=(\d+)", v)
+        frames[k] = (where[int(m.group(1))], int(m.group(2)))
+
+    def chain(frame: int) -> str:
+        out = []
+        while frame in frames and len(out) < 2:
+            loc, parent = frames[frame]
+            out.append(loc)
+            frame = parent if parent != frame else -1
+        return " < ".join(out)
+
+    names = {}
+    for line in hlo.splitlines():
+        m = re.match(r"\s*(?:ROOT )?%([\w.\-]+) = .*stack_frame_id=(\d+)", line)
+        if m:
+            names[m.group(1)] = chain(int(m.group(2)))
+    return names
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--size", default="5k")
+    ap.add_argument("--method", default="sun")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--top", type=int, default=30)
+    args = ap.parse_args()
+
+    scene = make_scene(args.size, args.method)
+    config, params, state = scene.config, scene.params, scene.state
+    compiled = run_steps.lower(config, params, state, args.steps).compile()
+    state, _ = jax.block_until_ready(compiled(params, state))
+    jax.block_until_ready(compiled(params, state))
+    with tempfile.TemporaryDirectory() as trace_dir:
+        with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
+            jax.block_until_ready(compiled(params, state))
+        (path,) = glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)
+        with gzip.open(path) as f:
+            events = json.load(f)["traceEvents"]
+
+    where = source_lines(compiled.as_text())
+    total, count = collections.Counter(), collections.Counter()
+    for e in events:  # while loops contain their body's thunks: count the thunks only
+        name = e.get("name", "")
+        if e.get("ph") == "X" and name in where and not name.startswith("while"):
+            total[where[name]] += e.get("dur", 0.0)
+            count[where[name]] += 1
+    attributed = sum(total.values())
+    rows = [
+        dict(
+            source=src,
+            ms_per_step=us / 1e3 / args.steps,
+            thunks_per_step=count[src] / args.steps,
+            share=us / attributed,
+        )
+        for src, us in total.most_common(args.top)
+    ]
+    print(f"attributed: {attributed / 1e3 / args.steps:.1f} ms per step (profiled)")
+    write_table(f"profile_step_{args.size}_{args.method}", rows)
+
+
+if __name__ == "__main__":
+    main()
