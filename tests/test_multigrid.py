@@ -42,6 +42,23 @@ def test_coarsening_is_the_galerkin_product():
     np.testing.assert_allclose(got, p.T @ fine @ p, atol=1e-12)
 
 
+def test_spd_inverse_matches_lapack_on_the_coarsest_levels(classic, neumann):
+    """The Gauss-Jordan inverse of the coarsest level equals LAPACK's, on the coarsest levels
+    of both test systems and on an ill-conditioned random SPD matrix (cond ~1e8)."""
+    for config, system in ((classic[0], classic[1]), (neumann[0], neumann[1])):
+        h = multigrid.build(config, system)
+        dense = np.asarray(multigrid._dense(h.stencils[-1]))
+        np.testing.assert_allclose(
+            np.asarray(h.coarsest_inverse) @ dense, np.eye(dense.shape[0]), atol=1e-9
+        )
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(40, 40)))
+    a = q @ np.diag(np.logspace(-8, 0, 40)) @ q.T
+    got = np.asarray(jax.jit(multigrid.spd_inverse)(jnp.asarray(a)))
+    want = np.linalg.inv(a)
+    assert np.max(np.abs(got - want)) / np.max(np.abs(want)) < 1e-6
+
+
 @pytest.mark.parametrize("kind", ["classic", "neumann"])
 def test_vcycle_is_symmetric_positive_definite(kind, classic, neumann):
     c, sysm = classic[:2] if kind == "classic" else neumann
