@@ -204,16 +204,16 @@ def make_scene(size: str, method: str, **overrides):
     return scenes.dam_break(l0=A / SIZES[size], method=method, **overrides)
 
 
-def bench_forward(
-    size: str, method: str, steps: int, repeats: int, bw: dict, variant: str = "default"
-) -> dict:
-    scene = make_scene(size, method, **VARIANTS[variant])
-    config, params, state0 = scene.config, scene.params, scene.state
+def flags_of(diag) -> int:
+    return int(np.bitwise_or.reduce(np.asarray(diag.flags)))
 
-    def flags_of(d) -> int:
-        return int(np.bitwise_or.reduce(np.asarray(d.flags)))
 
-    for _ in range(5):  # grow capacities if the warm-up chunks overflow
+def compiled_chunk(config, params, state0, steps: int, label: str):
+    """`run_steps` of `steps` steps compiled, and its warm-up chunk from state0, growing the
+    neighbour capacities as the simulate driver does (only what overflowed, 1.25x the need
+    seen) until the warm-up chunk and the chunk after it run without overflow.
+    Returns (config, compiled, compile_s, state after warm-up, flags of the chunk after it)."""
+    for _ in range(5):
         t0 = time.perf_counter()
         compiled = run_steps.lower(config, params, state0, steps).compile()
         compile_s = time.perf_counter() - t0
@@ -221,7 +221,6 @@ def bench_forward(
         _, diag2 = jax.block_until_ready(compiled(params, state))  # = the timed chunk
         flags = flags_of(diag) | flags_of(diag2)
         if flags & (neighbors.CELL_OVERFLOW | neighbors.NEIGHBOR_OVERFLOW):
-            # as the simulate driver does: grow only what overflowed, 1.25x the need seen
             grow = {}
             if flags & neighbors.CELL_OVERFLOW:
                 seen = int(max(np.max(diag.max_row), np.max(diag2.max_row)))
@@ -230,11 +229,22 @@ def bench_forward(
                 seen = int(max(np.max(diag.max_neighbors), np.max(diag2.max_neighbors)))
                 grow["max_neighbors"] = max(math.ceil(1.25 * seen), config.max_neighbors + 1)
             config = config.replace(**grow)
-            print(f"{size} {method}: {neighbors.describe_errors(flags)}: grown", flush=True)
+            print(f"{label}: {neighbors.describe_errors(flags)}: grown", flush=True)
             continue
         break
     if flags:
-        print(f"{size} {method}: flags {neighbors.describe_errors(flags)}", flush=True)
+        print(f"{label}: flags {neighbors.describe_errors(flags)}", flush=True)
+    return config, compiled, compile_s, state, flags
+
+
+def bench_forward(
+    size: str, method: str, steps: int, repeats: int, bw: dict, variant: str = "default"
+) -> dict:
+    scene = make_scene(size, method, **VARIANTS[variant])
+    config, compiled, compile_s, state, flags = compiled_chunk(
+        scene.config, scene.params, scene.state, steps, f"{size} {method}"
+    )
+    params = scene.params
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
