@@ -364,7 +364,10 @@ def bench_grad(
 # ---------------------------------------------------------------- NumPy/SciPy reference
 
 
-def bench_reference(size: str, steps: int, jax_rows: list[dict]) -> dict:
+def reference_model(size: str):
+    """(config, bench_reference.ClassicMPS) of the classic dam break of `size`, started from
+    the jaxmps state after 10 steps (where it was validated against jaxmps classic), warmed up
+    by one step."""
     from bench_reference import ClassicMPS
 
     scene = make_scene(size, "classic")
@@ -379,6 +382,11 @@ def bench_reference(size: str, steps: int, jax_rows: list[dict]) -> dict:
     )
     ref.u = np.asarray(start.velocity).copy()
     ref.step()  # warm-up
+    return c, ref
+
+
+def bench_reference(size: str, steps: int, jax_rows: list[dict]) -> dict:
+    c, ref = reference_model(size)
     ts, iters = [], []
     for _ in range(steps):
         t0 = time.perf_counter()

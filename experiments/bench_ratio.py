@@ -31,17 +31,20 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _table import write_table  # noqa: E402
-from bench import DEFAULT_PYSPH, bench_pysph, compiled_chunk, make_scene  # noqa: E402
-from bench_reference import ClassicMPS  # noqa: E402
-
-from jaxmps.rollout import run_steps  # noqa: E402
+from bench import (  # noqa: E402
+    DEFAULT_PYSPH,
+    bench_pysph,
+    compiled_chunk,
+    make_scene,
+    reference_model,
+)
 
 
 def jaxmps_chunk(size: str, method: str, steps: int):
     """A timer for one compiled chunk of `steps` steps, started from the warm-up chunk's state
     (capacities grown as in `bench.py` if the warm-up overflows)."""
     scene = make_scene(size, method)
-    config, compiled, _, start, flags = compiled_chunk(
+    config, compiled, _, start, _ = compiled_chunk(
         scene.config, scene.params, scene.state, steps, f"{size} {method}"
     )
 
@@ -54,18 +57,7 @@ def jaxmps_chunk(size: str, method: str, steps: int):
 
 
 def reference_stepper(size: str):
-    scene = make_scene(size, "classic")
-    c = scene.config
-    start, _ = run_steps(c, scene.params, scene.state, 10)
-    ref = ClassicMPS(
-        np.asarray(start.position),
-        np.asarray(scene.kinds),
-        c.l0,
-        float(scene.params.dt),
-        pressure=np.asarray(start.pressure),
-    )
-    ref.u = np.asarray(start.velocity).copy()
-    ref.step()  # warm-up
+    c, ref = reference_model(size)
 
     def timed(n: int) -> float:
         ts = []
