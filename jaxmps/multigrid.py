@@ -158,9 +158,10 @@ def spd_inverse(a: jnp.ndarray) -> jnp.ndarray:
     > 0). For k = 1..m, with p = A_kk:
         A_kj <- A_kj / p (j != k),  A_kk <- 1/p,
         A_ij <- A_ij - A_ik A_kj / p,  A_ik <- -A_ik / p   (i != k).
-    Written as a `fori_loop` of rank-one updates rather than `jnp.linalg.inv`: measured in
-    the 5k dam-break step, the LAPACK call of the latter cost ~14 ms per step (it stalls the
-    concurrent execution of the step's other work on XLA:CPU), this ~0.1 ms."""
+    Written as a `fori_loop` of rank-one updates rather than `jnp.linalg.inv`. Alone, a
+    35 x 35 inverse takes 0.11 ms this way and 0.05 ms with LAPACK, but inside the 5k
+    dam-break step the LAPACK call cost ~14 ms per step: it stalls XLA:CPU's concurrent
+    execution of the step's other work (session 5, README "Performance")."""
     m = a.shape[0]
     eye = jnp.eye(m, dtype=a.dtype)
 
