@@ -108,8 +108,10 @@ def neumann_couplings(
     d_idx = jnp.where(has, dummies, 0)
     col = p.index[nf:]  # (n_wall, K)
     col_active = (p.dist[nf:] > 0) & (col < na)
-    sep = position[d_idx][:, None, :, :] - position[col][:, :, None, :]  # (n_wall, K, L, 2)
-    d2 = jnp.sum(sep * sep, axis=-1)
+    d2 = 0.0
+    for k in range(position.shape[1]):  # |r_d - r_b|^2 (n_wall, K, L), by component
+        xk = position[:, k]
+        d2 = d2 + (xk[d_idx][:, None, :] - xk[col][:, :, None]) ** 2
     dist = jnp.where(d2 > 0, jnp.sqrt(jnp.where(d2 > 0, d2, 1.0)), 0.0)
     extra = kernels.weight(dist, re) * (has[:, None, :] & col_active[..., None])
     c_d = jnp.where(has, c_full[d_idx], 0.0)

@@ -23,32 +23,48 @@ DIM = 2
 
 
 class Pairs(NamedTuple):
-    """Pair geometry of the active rows at one set of positions.
+    """Pair geometry of the active rows at one set of positions, by component.
 
-    r (n_active, K, 2) = r_j - r_i; dist = |r_ij|; w_density, w_laplacian: weights (zero on
-    padded columns); active: the neighbour j is fluid or wall (has a pressure unknown).
+    rx, ry (n_active, K): the components of r_ij = r_j - r_i; dist = |r_ij|; w_density,
+    w_laplacian: weights (zero on padded columns); active: the neighbour j is fluid or wall
+    (has a pressure unknown). Each field is one (n_active, K) plane: gathering and reducing
+    scalar planes is 1.5-2x faster on XLA:CPU than an (n_active, K, 2) block, whose minor
+    axis of 2 the vector loops handle badly (5k dam break, pairs + density + Laplacian +
+    divergence jitted: 5.2-7.5 ms as one block, 2.8-5.0 ms as planes).
     """
 
     index: jnp.ndarray
-    r: jnp.ndarray
+    rx: jnp.ndarray
+    ry: jnp.ndarray
     dist: jnp.ndarray
     w_density: jnp.ndarray
     w_laplacian: jnp.ndarray
     active: jnp.ndarray
 
 
+def difference(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
+    """f_j - f_i (n, K) of a scalar field f (N,) over the rows i < n of a neighbour index (n, K)."""
+    return f[index] - f[: index.shape[0], None]
+
+
+def sum_along(p: Pairs, a: jnp.ndarray) -> jnp.ndarray:
+    """sum_j a_ij r_ij (n, 2) for pair coefficients a (n, K), over the first n rows of p."""
+    n = a.shape[0]
+    return jnp.stack([jnp.sum(a * p.rx[:n], axis=1), jnp.sum(a * p.ry[:n], axis=1)], axis=1)
+
+
 def pairs(config: Config, position: jnp.ndarray, table: NeighborTable) -> Pairs:
     """Pair vectors, distances and both weights for the active particles at `position`."""
-    na = config.n_active
-    r = position[table.index] - position[:na, None, :]
-    dist2 = jnp.sum(r * r, axis=-1)
+    rx = difference(position[:, 0], table.index)
+    ry = difference(position[:, 1], table.index)
+    dist2 = rx * rx + ry * ry
     real = table.mask & (dist2 > 0)
     dist = jnp.sqrt(jnp.where(real, dist2, 1.0))
     dist = jnp.where(real, dist, 0.0)
     w_n = kernels.weight(dist, config.re_density * config.l0)
     w_l = kernels.weight(dist, config.re_laplacian * config.l0)
-    active = table.mask & (table.index < na)
-    return Pairs(table.index, r, dist, w_n, w_l, active)
+    active = table.mask & (table.index < config.n_active)
+    return Pairs(table.index, rx, ry, dist, w_n, w_l, active)
 
 
 def number_density(p: Pairs) -> jnp.ndarray:
@@ -63,12 +79,9 @@ def laplacian_coefficient(config: Config) -> float:
 
 def laplacian(config: Config, p: Pairs, f: jnp.ndarray) -> jnp.ndarray:
     """<lap f>_i = 2d/(lambda0 n0) sum_j (f_j - f_i) w_ij for f of shape (N,) or (N, 2)."""
-    fi = f[: config.n_active]
-    fj = f[p.index]
-    w = p.w_laplacian
     if f.ndim == 2:
-        w = w[..., None]
-    return laplacian_coefficient(config) * jnp.sum((fj - fi[:, None]) * w, axis=1)
+        return jnp.stack([laplacian(config, p, f[:, k]) for k in range(f.shape[1])], axis=1)
+    return laplacian_coefficient(config) * jnp.sum(difference(f, p.index) * p.w_laplacian, axis=1)
 
 
 def _inverse_dist2(p: Pairs) -> jnp.ndarray:
@@ -77,8 +90,8 @@ def _inverse_dist2(p: Pairs) -> jnp.ndarray:
 
 def divergence(config: Config, p: Pairs, u: jnp.ndarray) -> jnp.ndarray:
     """<div u>_i = d/n0 sum_j (u_j - u_i) . r_ij / |r_ij|^2 w_ij (re_density)."""
-    du = u[p.index] - u[: config.n_active, None, :]
-    s = jnp.sum(du * p.r, axis=-1) * _inverse_dist2(p) * p.w_density
+    du_r = difference(u[:, 0], p.index) * p.rx + difference(u[:, 1], p.index) * p.ry
+    s = du_r * _inverse_dist2(p) * p.w_density
     return DIM / config.n0 * jnp.sum(s, axis=1)
 
 
@@ -95,4 +108,4 @@ def pressure_gradient(config: Config, p: Pairs, pressure: jnp.ndarray) -> jnp.nd
     pj = pressure[jnp.where(use, p.index, 0)]
     p_min = jnp.minimum(pressure[: config.n_active], jnp.min(jnp.where(use, pj, jnp.inf), axis=1))
     coef = jnp.where(use, (pj - p_min[:, None]) * _inverse_dist2(p) * p.w_density, 0.0)
-    return DIM / config.n0 * jnp.sum(coef[..., None] * p.r, axis=1)
+    return DIM / config.n0 * sum_along(p, coef)

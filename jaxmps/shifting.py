@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxmps import operators
 from jaxmps.config import Config
 from jaxmps.operators import Pairs
 
@@ -35,13 +36,13 @@ def shift(
     count = jnp.sum(near, axis=1)
     rbar = jnp.sum(jnp.where(near, dist, 0.0), axis=1) / jnp.maximum(count, 1)
     # r_ij = r_i - r_j = -(pairs.r)
-    push = -jnp.sum(jnp.where(near[..., None], p.r[:nf] / safe[..., None] ** 3, 0.0), axis=1)
+    push = -operators.sum_along(p, jnp.where(near, 1.0 / safe**3, 0.0))
     dr = coefficient * (rbar**2 * u_max * dt)[:, None] * push
     # near the surface: tangential part only
     surface_nbr = near & (p.index[:nf] < config.n_active)
     surface_nbr = surface_nbr & surface[jnp.clip(p.index[:nf], 0, config.n_active - 1)]
     near_surface = jnp.any(surface_nbr, axis=1)
-    outward = -jnp.sum(p.r[:nf] * p.w_density[:nf, :, None], axis=1)
+    outward = -operators.sum_along(p, p.w_density[:nf])
     o2 = jnp.sum(outward * outward, axis=1)
     normal = outward / jnp.where(o2 > 0, jnp.sqrt(jnp.where(o2 > 0, o2, 1.0)), 1.0)[:, None]
     tangential = dr - jnp.sum(dr * normal, axis=1, keepdims=True) * normal

@@ -95,16 +95,16 @@ def collide(
     pairs at once; positions follow: x_i += dt du_i.
     """
     nf = config.n_fluid
-    idx, r, dist = p.index[:nf], p.r[:nf], p.dist[:nf]
+    idx, dist = p.index[:nf], p.dist[:nf]
     close = (dist > 0) & (dist < config.collision_distance * config.l0)
-    n = r / jnp.where(close, dist, 1.0)[..., None]
-    v_n = jnp.sum((velocity[:nf, None, :] - velocity[idx]) * n, axis=-1)
+    inv = 1.0 / jnp.where(close, dist, 1.0)
+    du_r = operators.difference(velocity[:, 0], idx) * p.rx[:nf]
+    du_r = du_r + operators.difference(velocity[:, 1], idx) * p.ry[:nf]
+    v_n = -du_r * inv
     hit = close & (v_n > 0)
     mass_share = jnp.where(idx < nf, 0.5, 1.0)
-    du = -jnp.sum(
-        jnp.where(hit, (1.0 + config.collision_restitution) * mass_share * v_n, 0.0)[..., None] * n,
-        axis=1,
-    )
+    impulse = jnp.where(hit, (1.0 + config.collision_restitution) * mass_share * v_n, 0.0)
+    du = -operators.sum_along(p, impulse * inv)
     return position.at[:nf].add(dt * du), velocity.at[:nf].add(du)
 
 
