@@ -27,7 +27,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps import multigrid, operators
+from jaxmps import fusion, multigrid, operators
 from jaxmps.config import Config
 from jaxmps.operators import Pairs
 from jaxmps.state import Params
@@ -117,7 +117,10 @@ def assemble(
         if position is None:
             raise ValueError("the multigrid preconditioner needs the positions of the unknowns")
         cell = multigrid.particle_cells(config, position[: config.n_active])
-    return PPE(target.T, w.T, dirichlet, diagonal, rhs, cell)
+    # K-major for the matvec, written once: every consumer would otherwise recompute the
+    # weights through the transpose (fusion.py)
+    w_t, target_t = fusion.materialised(w.T, target.T)
+    return PPE(target_t, w_t, dirichlet, diagonal, rhs, cell)
 
 
 def apply(system: PPE, x: jnp.ndarray) -> jnp.ndarray:
