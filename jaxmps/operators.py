@@ -47,6 +47,14 @@ def difference(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
     return f[index] - f[: index.shape[0], None]
 
 
+def along(p: Pairs, u: jnp.ndarray, n: int | None = None) -> jnp.ndarray:
+    """(u_j - u_i) . r_ij (n, K) of a vector field u (N, 2) over the first n rows of p."""
+    index = p.index[:n]
+    rows = index.shape[0]
+    du_x = difference(u[:, 0], index) * p.rx[:rows]
+    return du_x + difference(u[:, 1], index) * p.ry[:rows]
+
+
 def sum_along(p: Pairs, a: jnp.ndarray) -> jnp.ndarray:
     """sum_j a_ij r_ij (n, 2) for pair coefficients a (n, K), over the first n rows of p."""
     n = a.shape[0]
@@ -90,8 +98,7 @@ def _inverse_dist2(p: Pairs) -> jnp.ndarray:
 
 def divergence(config: Config, p: Pairs, u: jnp.ndarray) -> jnp.ndarray:
     """<div u>_i = d/n0 sum_j (u_j - u_i) . r_ij / |r_ij|^2 w_ij (re_density)."""
-    du_r = difference(u[:, 0], p.index) * p.rx + difference(u[:, 1], p.index) * p.ry
-    s = du_r * _inverse_dist2(p) * p.w_density
+    s = along(p, u) * _inverse_dist2(p) * p.w_density
     return DIM / config.n0 * jnp.sum(s, axis=1)
 
 

@@ -35,7 +35,7 @@ def shift(
     safe = jnp.where(near, dist, 1.0)
     count = jnp.sum(near, axis=1)
     rbar = jnp.sum(jnp.where(near, dist, 0.0), axis=1) / jnp.maximum(count, 1)
-    # r_ij = r_i - r_j = -(pairs.r)
+    # r_ij = r_i - r_j = -(pairs.rx, pairs.ry)
     push = -operators.sum_along(p, jnp.where(near, 1.0 / safe**3, 0.0))
     dr = coefficient * (rbar**2 * u_max * dt)[:, None] * push
     # near the surface: tangential part only

@@ -98,9 +98,7 @@ def collide(
     idx, dist = p.index[:nf], p.dist[:nf]
     close = (dist > 0) & (dist < config.collision_distance * config.l0)
     inv = 1.0 / jnp.where(close, dist, 1.0)
-    du_r = operators.difference(velocity[:, 0], idx) * p.rx[:nf]
-    du_r = du_r + operators.difference(velocity[:, 1], idx) * p.ry[:nf]
-    v_n = -du_r * inv
+    v_n = -operators.along(p, velocity, nf) * inv
     hit = close & (v_n > 0)
     mass_share = jnp.where(idx < nf, 0.5, 1.0)
     impulse = jnp.where(hit, (1.0 + config.collision_restitution) * mass_share * v_n, 0.0)
