@@ -89,8 +89,8 @@ class Config:
             5k, 300 at 20k) or "auto" (multigrid from MULTIGRID_FROM active particles on; below
             it Jacobi's cheaper iterations win: at 1k fluid a solve took 3.4 ms with Jacobi
             and 6.5 ms with multigrid, at 5k 60 ms and 33 ms).
-        mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian / 2 keeps
-            every MPS coupling inside the coarse stencil).
+        mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian keeps
+            every MPS coupling inside the 3 x 3 coarse stencil; longer ones are lumped).
         mg_coarsest: coarsen by 2 x 2 until at most this many cells, then solve densely.
         mg_omega: damping of the multigrid's Jacobi smoothing (0 < omega <= 1).
         mg_sweeps: smoothing sweeps before and after each coarse-grid correction on the grid

@@ -12,10 +12,10 @@ and lies in cell I). The coarse operator is the Galerkin product
 
     A_1 = P^T A P,   (A_1)_IJ = sum_{i in I} sum_{j in J} A_ij,
 
-stored as a 5 x 5 stencil on the cell grid: with mg_cell >= re_laplacian every MPS coupling
-joins neighbouring cells, and the Neumann wall couplings (through a dummy particle, up to about
-twice that distance) reach at most two cells. A coupling beyond the stencil (a pathological
-geometry) is lumped: its -W leaves the off-diagonal and +W goes to both diagonals, which adds
+stored as a 3 x 3 stencil on the cell grid: with mg_cell >= re_laplacian every MPS coupling
+joins the same or a neighbouring cell. The Neumann wall couplings (through a dummy particle, up
+to about twice that distance) can reach two cells; those, and any coupling beyond the stencil,
+are lumped: its -W leaves the off-diagonal and +W goes to both diagonals, which adds
 W (e_I + e_J)(e_I + e_J)^T >= 0, so A_1 stays symmetric positive definite. Further levels
 aggregate 2 x 2 cells, A_{l+1} = P_l^T A_l P_l (an einsum with a fixed 0/1 tensor), until at
 most `mg_coarsest` cells are left; that level is inverted densely.
@@ -41,17 +41,19 @@ import numpy as np
 
 from jaxmps.config import Config
 
-STENCIL = 5  # coarse couplings to offsets -2..2 in each direction
+STENCIL = 3  # coarse couplings to offsets -1..1 in each direction. A 5 x 5 stencil kept the
+# two-cell Neumann couplings too: the same CG iterations (5k: 27.05 per step, 20k: 36.2), but
+# 25 rather than 9 gathers per V-cycle; the 3 x 3 step is 0.85-0.93x as long (session 6)
 _R = STENCIL // 2
 
 
 class Hierarchy(NamedTuple):
     """cell (n_active,) int32: level-1 cell of each unknown (n_cells for Dirichlet rows);
-    coupling (25, n_active): the rows of A P by coarse offset (zero on Dirichlet rows);
-    neighbor_cell (25, n_active) int32: where row i reads the coarse value at each offset in
-    the coarse grid padded by 2;
-    stencils: per grid level (5, 5, ny, nx) couplings S[a, b, y, x] of cell (y, x) to
-    (y + a - 2, x + b - 2) (offsets first: each offset plane is contiguous);
+    coupling (9, n_active): the rows of A P by coarse offset (zero on Dirichlet rows);
+    neighbor_cell (9, n_active) int32: where row i reads the coarse value at each offset in
+    the coarse grid padded by one cell;
+    stencils: per grid level (3, 3, ny, nx) couplings S[a, b, y, x] of cell (y, x) to
+    (y + a - 1, x + b - 1) (offsets first: each offset plane is contiguous);
     coarsest_inverse (m, m): the dense inverse of the last level."""
 
     cell: jnp.ndarray
@@ -88,7 +90,7 @@ def particle_cells(config: Config, position: jnp.ndarray) -> jnp.ndarray:
 @functools.cache
 def _coarsening_tensor() -> np.ndarray:
     """M[sy, sx, a, b, A, B] = 1 when the fine cell (2Y + sy, 2X + sx) coupled at offset
-    (a - 2, b - 2) lands in the coarse cell at offset (A - 2, B - 2) of (Y, X)."""
+    (a - 1, b - 1) lands in the coarse cell at offset (A - 1, B - 1) of (Y, X)."""
     m = np.zeros((2, 2, STENCIL, STENCIL, STENCIL, STENCIL))
     for sy in range(2):
         for sx in range(2):
@@ -100,7 +102,7 @@ def _coarsening_tensor() -> np.ndarray:
 
 @functools.cache
 def _inside(ny: int, nx: int) -> np.ndarray:
-    """(5, 5, ny, nx) mask: the offset (a - 2, b - 2) of cell (y, x) lands inside the grid."""
+    """(3, 3, ny, nx) mask: the offset (a - 1, b - 1) of cell (y, x) lands inside the grid."""
     a, b, y, x = np.meshgrid(
         np.arange(STENCIL), np.arange(STENCIL), np.arange(ny), np.arange(nx), indexing="ij"
     )
@@ -109,7 +111,7 @@ def _inside(ny: int, nx: int) -> np.ndarray:
 
 
 def coarsen(stencil: jnp.ndarray, shape: tuple[int, int]) -> jnp.ndarray:
-    """Galerkin 2 x 2 aggregation P^T S P of a grid stencil (5, 5, ny, nx) to `shape`."""
+    """Galerkin 2 x 2 aggregation P^T S P of a grid stencil (3, 3, ny, nx) to `shape`."""
     ny, nx = stencil.shape[2:]
     cy, cx = shape
     stencil = stencil * jnp.asarray(_inside(ny, nx), stencil.dtype)  # no couplings off the grid
@@ -120,7 +122,7 @@ def coarsen(stencil: jnp.ndarray, shape: tuple[int, int]) -> jnp.ndarray:
 
 
 def grid_apply(stencil: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
-    """(S x)[y, x] = sum_ab S[y, x, a, b] x[y + a - 2, x + b - 2] (zero outside the grid)."""
+    """(S x)[y, x] = sum_ab S[y, x, a, b] x[y + a - 1, x + b - 1] (zero outside the grid)."""
     ny, nx = x.shape
     xp = jnp.pad(x, _R)
     out = jnp.zeros_like(x)
@@ -207,7 +209,7 @@ def build(config: Config, system) -> Hierarchy:
     # level 1: A_1 = P^T (A P), summed over the rows of each cell
     s1 = jax.ops.segment_sum(coupling.at[centre].add(lump).T, cell, num_segments=n_cells + 1)
     stencils = [s1[:n_cells].T.reshape(STENCIL, STENCIL, ny, nx)]
-    # where row i finds the coarse value at offset o: the grid padded by 2 on each side
+    # where row i finds the coarse value at offset o: the grid padded by one cell on each side
     a, b = np.divmod(np.arange(STENCIL**2), STENCIL)
     neighbor_cell = (cyx[None, :, 0] + a[:, None]) * (nx + 2 * _R) + cyx[None, :, 1] + b[:, None]
     for shape in shapes[1:]:
@@ -243,7 +245,7 @@ def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray)
         x1 = omega D^-1 r,  res = r - A x1,  e = V(P^T res),  x2 = x1 + P e,
         z  = x2 + omega D^-1 (res - (A P) e)
 
-    The last residual r - A x2 = res - (A P) e uses the stored rows of A P (25 gathers from
+    The last residual r - A x2 = res - (A P) e uses the stored rows of A P (9 gathers from
     the small coarse vector) instead of a second matvec with A.
     """
     ny, nx = h.stencils[0].shape[2:]

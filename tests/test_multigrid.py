@@ -30,7 +30,8 @@ def test_coarsening_is_the_galerkin_product():
     """coarsen(S) equals P^T S P with the 2 x 2 piecewise-constant P, on a random stencil."""
     rng = np.random.default_rng(1)
     ny, nx = 5, 7
-    s = jnp.asarray(rng.normal(size=(5, 5, ny, nx)))
+    k = multigrid.STENCIL
+    s = jnp.asarray(rng.normal(size=(k, k, ny, nx)))
     fine = _dense(lambda e: multigrid.grid_apply(s, e.reshape(ny, nx)).ravel(), ny * nx)
     cy, cx = -(-ny // 2), -(-nx // 2)
     p = np.zeros((ny * nx, cy * cx))
