@@ -15,8 +15,8 @@ and lies in cell I). The coarse operator is the Galerkin product
 stored as a 3 x 3 stencil on the cell grid: with mg_cell >= re_laplacian every MPS coupling
 joins the same or a neighbouring cell. The Neumann wall couplings (through a dummy particle, up
 to about twice that distance) can reach two cells; those, and any coupling beyond the stencil,
-are lumped: its -W leaves the off-diagonal and +W goes to both diagonals, which adds
-W (e_I + e_J)(e_I + e_J)^T >= 0, so A_1 stays symmetric positive definite. Further levels
+are lumped: a lumped coupling's -W leaves the off-diagonal and +W goes to both diagonals, which
+adds W (e_I + e_J)(e_I + e_J)^T >= 0, so A_1 stays symmetric positive definite. Further levels
 aggregate 2 x 2 cells, A_{l+1} = P_l^T A_l P_l (an einsum with a fixed 0/1 tensor), until at
 most `mg_coarsest` cells are left; that level is inverted densely.
 
