@@ -44,12 +44,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmps import fusion
 from jaxmps.config import Config
 
 STENCIL = 3  # coarse couplings to offsets -1..1 in each direction. A 5 x 5 stencil kept the
 # two-cell Neumann couplings too: the same CG iterations (5k: 27.05 per step, 20k: 36.2), but
 # 25 rather than 9 gathers per V-cycle; the 3 x 3 step is 0.85-0.93x as long (session 6)
 _R = STENCIL // 2
+_LUMPED, _NONE = STENCIL**2, STENCIL**2 + 1  # codes of a coupling beyond the stencil, of none
 
 
 class Hierarchy(NamedTuple):
@@ -200,17 +202,20 @@ def build(config: Config, system) -> Hierarchy:
     d = cyx[j] - cyx[None, :, :]
     in_stencil = jnp.all(jnp.abs(d) <= _R, axis=-1)
     centre = _R * STENCIL + _R
-    slot = jnp.where(in_stencil, (d[..., 0] + _R) * STENCIL + (d[..., 1] + _R), centre)
-    rows = jnp.arange(n, dtype=jnp.int32)
-    coupling = jax.ops.segment_sum(
-        jnp.concatenate(
-            [jnp.where(couple & in_stencil, -system.weight, 0.0).ravel(), system.diagonal]
-        ),
-        jnp.concatenate([(slot * n + rows[None, :]).ravel(), centre * n + rows]),
-        num_segments=STENCIL**2 * n,
-    ).reshape(STENCIL**2, n)
-    coupling = jnp.where(free[None, :], coupling, 0.0)
-    lump = jnp.sum(jnp.where(couple & ~in_stencil, system.weight, 0.0), axis=0)
+    slot = (d[..., 0] + _R) * STENCIL + (d[..., 1] + _R)
+    # one code per coupling: its stencil slot, LUMPED beyond the stencil, NONE if it does
+    # not couple two free unknowns; written once, then summed slot by slot (dense
+    # reductions: a segment_sum of the (K, n) couplings is a scatter, slow on XLA:CPU)
+    (code,) = fusion.materialised(jnp.where(couple, jnp.where(in_stencil, slot, _LUMPED), _NONE))
+    sums = []  # by slot, the lumped ones last: sums of weights, column by column (one pass)
+    for o in range(_LUMPED + 1):
+        total = jnp.zeros_like(system.diagonal)
+        for k in range(code.shape[0]):
+            total = total + jnp.where(code[k] == o, system.weight[k], 0.0)
+        sums.append(total)
+    sums = jnp.stack(sums)
+    coupling = jnp.where(free[None, :], (-sums[:_LUMPED]).at[centre].add(system.diagonal), 0.0)
+    lump = sums[_LUMPED]
     # level 1: A_1 = P^T (A P), summed over the rows of each cell
     s1 = jax.ops.segment_sum(coupling.at[centre].add(lump).T, cell, num_segments=n_cells + 1)
     stencils = [s1[:n_cells].T.reshape(STENCIL, STENCIL, ny, nx)]
