@@ -196,7 +196,6 @@ def build(config: Config, system) -> Hierarchy:
     # A P by rows: coupling[o, i] = sum of A_ij over the free j in the cell at offset o
     # from i's cell (the diagonal in o = centre); a coupling beyond the stencil is lumped
     # into the coarse diagonal only (see the module docstring)
-    n = free.shape[0]
     j = system.index  # (K, n_active)
     couple = free[None, :] & free[j] & (system.weight != 0)
     d = cyx[j] - cyx[None, :, :]
