@@ -154,9 +154,12 @@ def _dense(stencil: jnp.ndarray) -> jnp.ndarray:
     )
     ty, tx = y + a - _R, x + b - _R
     inside = _inside(ny, nx)
-    rows = (y * nx + x)[inside]
-    cols = (ty * nx + tx)[inside]
-    dense = jnp.zeros((m, m), stencil.dtype).at[rows, cols].add(stencil[inside])
+    # every (row, column) pair comes from at most one stencil entry: place them by a gather
+    # from a static map rather than by a scatter-add
+    source = np.full(m * m, stencil.size, np.int32)
+    source[((y * nx + x) * m + ty * nx + tx)[inside]] = np.flatnonzero(inside.ravel())
+    entries = jnp.concatenate([stencil.ravel(), jnp.zeros(1, stencil.dtype)])
+    dense = entries[source].reshape(m, m)
     empty = stencil[_R, _R].reshape(m) <= 0
     return dense + jnp.diag(jnp.where(empty, 1.0, 0.0).astype(stencil.dtype))
 

@@ -112,6 +112,9 @@ def assemble(
     shift = config.compressibility * params.rho / params.dt**2
     diagonal = jnp.where(dirichlet, 1.0, jnp.sum(w, axis=1) + shift)
     rhs = jnp.where(dirichlet, 0.0, source + extra)
+    # no coupling in a Dirichlet row (the identity: diagonal 1) or to a Dirichlet column
+    # (p~_j = 0): the matvec then needs no mask, and the packing keeps fewer columns
+    w = jnp.where(dirichlet[:, None] | jnp.take(dirichlet, target, mode="clip"), 0.0, w)
     rows = jnp.arange(config.n_active, dtype=target.dtype)
     couples = w != 0
     needed = jnp.max(jnp.sum(couples, axis=1, dtype=jnp.int32))
@@ -139,15 +142,16 @@ def assemble(
 def apply(system: PPE, x: jnp.ndarray) -> jnp.ndarray:
     """A x: diagonal x_i - sum_j w_ij x~_j on unknown rows, x_i on Dirichlet rows.
 
+    The assembly has zeroed every coupling of a Dirichlet row (diagonal 1) and to a Dirichlet
+    column (x~_j = 0), so this is diagonal x_i - sum_j w_ij x_j on every row, with no mask.
     Written as one gather per neighbour slot, summed in a Python loop: XLA then fuses the K
     gathers and the sum into a single pass over the rows (measured 4-5x faster on CPU than
     gathering the (n, K) block at once, which is materialised before the reduction).
     """
-    x_free = jnp.where(system.dirichlet, 0.0, x)
     out = system.diagonal * x
     for k in range(system.index.shape[0]):
-        out = out - system.weight[k] * x_free.at[system.index[k]].get(mode="clip")
-    return jnp.where(system.dirichlet, x, out)
+        out = out - system.weight[k] * x.at[system.index[k]].get(mode="clip")
+    return out
 
 
 def pcg(
