@@ -96,6 +96,10 @@ class Config:
             and 6.5 ms with multigrid, at 5k 60 ms and 33 ms).
         mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian keeps
             every MPS coupling inside the 3 x 3 coarse stencil; longer ones are lumped).
+            5 (session 9; 6 before): CG iterations per step of the sun dam break over 30
+            steps 18.6 against 20.8 at 5k, 19.8 against 22.0 from t = 0.25 s, 21.8 against
+            24.0 at 20k, each iteration 3-5 % dearer (more grid cells); 4 and 4.5 take fewer
+            iterations still, but their grids made the 7k step 1.04-1.22x as long.
         mg_coarsest: coarsen by 2 x 2 until at most this many cells, then solve densely.
         mg_omega: damping of the multigrid's Jacobi smoothing (0 < omega <= 1).
         mg_sweeps: smoothing sweeps before and after each coarse-grid correction on the grid
@@ -149,7 +153,7 @@ class Config:
     cg_tol: float | None = None
     cg_maxiter: int = 2000
     preconditioner: str = "auto"
-    mg_cell: float = 6.0
+    mg_cell: float = 5.0
     mg_coarsest: int = 64
     mg_omega: float = 0.9
     mg_sweeps: int = 1
