@@ -209,7 +209,7 @@ def build(config: Config, system) -> Hierarchy:
     # not couple two free unknowns; written once, then summed slot by slot (dense
     # reductions: a segment_sum of the (K, n) couplings is a scatter, slow on XLA:CPU)
     (code,) = fusion.materialised(jnp.where(couple, jnp.where(in_stencil, slot, _LUMPED), _NONE))
-    sums = []  # by slot, the lumped ones last: sums of weights, column by column (one pass)
+    sums = []  # by slot, the lumped ones last: one pass over the K columns per slot
     for o in range(_LUMPED + 1):
         total = jnp.zeros_like(system.diagonal)
         for k in range(code.shape[0]):
