@@ -200,7 +200,7 @@ def build(config: Config, system) -> Hierarchy:
     # from i's cell (the diagonal in o = centre); a coupling beyond the stencil is lumped
     # into the coarse diagonal only (see the module docstring)
     j = system.index  # (K, n_active)
-    couple = free[None, :] & free[j] & (system.weight != 0)
+    couple = system.weight != 0  # the assembly zeroed every coupling of a Dirichlet row or column
     d = cyx[j] - cyx[None, :, :]
     in_stencil = jnp.all(jnp.abs(d) <= _R, axis=-1)
     centre = _R * STENCIL + _R
