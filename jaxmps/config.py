@@ -25,6 +25,8 @@ from jaxmps import kernels
 FLUID = 0
 WALL = 1
 DUMMY = 2
+# capacities that are None (not used) unless a scene sets them
+OPTIONAL_CAPACITIES = ("ppe_neighbors", "near_neighbors")
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", DUMMY: "dummy"}
 MULTIGRID_FROM = 3000  # active particles from which preconditioner="auto" picks multigrid
 
@@ -73,6 +75,12 @@ class Config:
             re_laplacian l0 (28 on the square lattice against K = 49), so the assembly packs
             them into this many columns and the CG matvecs and the multigrid build walk
             fewer (an overflow is the PPE_OVERFLOW flag, grown by the driver like K).
+        near_neighbors: columns of the near table (None: K, no separate table). The passes
+            at re_density (number density, divergence, pressure gradient, collision,
+            shifting) need only the neighbours within (re_density + skin) l0: 20 on the
+            square lattice against K = 49. Each search packs those into this many columns,
+            valid for the same skin/2 as the table itself (an overflow is the
+            NEAR_OVERFLOW flag, grown by the driver like K).
         row_capacity: particles one row range of the search stencil may hold (three adjacent
             cells for "cell"; the longest row for "fine", shorter rows get a proportional share).
         neighbor_search: "cell" (traditional cell link: cells of size r_s = (re + skin) l0,
@@ -142,6 +150,7 @@ class Config:
     skin: float = 0.5
     max_neighbors: int = 64
     ppe_neighbors: int | None = None
+    near_neighbors: int | None = None
     row_capacity: int = 64
     neighbor_search: str = "cell"
     surface_beta: float = 0.97
@@ -184,6 +193,8 @@ class Config:
             problems.append("max_neighbors and row_capacity must be >= 1")
         if self.ppe_neighbors is not None and self.ppe_neighbors < 1:
             problems.append(f"ppe_neighbors must be >= 1 or None, got {self.ppe_neighbors}")
+        if self.near_neighbors is not None and self.near_neighbors < 1:
+            problems.append(f"near_neighbors must be >= 1 or None, got {self.near_neighbors}")
         if not 0 < self.surface_beta < 1:
             problems.append(f"surface_beta must lie in (0, 1), got {self.surface_beta}")
         if self.dtype not in ("float64", "float32"):
@@ -274,11 +285,23 @@ class Config:
         return tuple(rows)
 
     def capacities(self) -> dict[str, int]:
-        """The capacities a run grows on overflow, as set (ppe_neighbors only when set)."""
+        """The capacities a run grows on overflow, as set (ppe_neighbors and near_neighbors
+        only when set)."""
         out = {"row_capacity": self.row_capacity, "max_neighbors": self.max_neighbors}
-        if self.ppe_neighbors is not None:
-            out["ppe_neighbors"] = self.ppe_neighbors
+        for name in OPTIONAL_CAPACITIES:
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
         return out
+
+    @property
+    def near_columns(self) -> int:
+        """Columns of the near table: near_neighbors, at most K (K: the table itself)."""
+        return min(self.near_neighbors or self.max_neighbors, self.max_neighbors)
+
+    @property
+    def near_radius(self) -> float:
+        """Radius of the near table, (re_density + skin) l0, in metres."""
+        return (self.re_density + self.skin) * self.l0
 
     @property
     def ppe_columns(self) -> int:

@@ -9,13 +9,14 @@ Layout:
     /frames/pressure           (F, N)        Pa
     /diagnostics/<name>        (S,)          one entry per step (time, u_max, courant,
                                              cg_iterations, cg_residual, n_surface, density_max,
-                                             max_neighbors, max_row, ppe_neighbors, rebuilt,
-                                             max_displacement, flags)
+                                             max_neighbors, max_row, ppe_neighbors,
+                                             near_neighbors, rebuilt, max_displacement, flags)
     /probes/<name>/time, value (S,)          every step: s, and Pa (pressure) or m (level)
     root attributes: scene, config (JSON), params (JSON), meta (JSON), jaxmps_version,
                      status ("running", "complete", "interrupted" or the error message),
-                     frames (frames completely written), row_capacity, max_neighbors and
-                     ppe_neighbors when set (the capacities in use at the last frame), and
+                     frames (frames completely written), row_capacity, max_neighbors,
+                     ppe_neighbors and near_neighbors when set (the capacities in use at the
+                     last frame), and
                      for a restart: case (TOML of the case that built the scene, when
                      known), t_end, save_every
 
@@ -30,6 +31,8 @@ import os
 
 import h5py
 import numpy as np
+
+from jaxmps.config import OPTIONAL_CAPACITIES
 
 FRAME_FIELDS = ("position", "velocity", "pressure")
 
@@ -150,7 +153,7 @@ class Writer:
             probes={name: g["value"][...] for name, g in f.get("probes", {}).items()},
             capacity={
                 k: int(f.attrs[k])
-                for k in ("row_capacity", "max_neighbors", "ppe_neighbors")
+                for k in ("row_capacity", "max_neighbors", *OPTIONAL_CAPACITIES)
                 if k in f.attrs
             },
             config=str(f.attrs["config"]),

@@ -37,7 +37,9 @@ NONFINITE = 8
 SKIN_EXCEEDED = 16
 CG_NOT_CONVERGED = 32
 PPE_OVERFLOW = 64
-CAPACITY_OVERFLOW = CELL_OVERFLOW | NEIGHBOR_OVERFLOW | PPE_OVERFLOW  # the driver grows these
+NEAR_OVERFLOW = 128
+# the driver grows these
+CAPACITY_OVERFLOW = CELL_OVERFLOW | NEIGHBOR_OVERFLOW | PPE_OVERFLOW | NEAR_OVERFLOW
 
 ERROR_NAMES = {
     CELL_OVERFLOW: "cell row capacity overflow",
@@ -47,6 +49,7 @@ ERROR_NAMES = {
     SKIN_EXCEEDED: "a particle moved more than skin/2 within one step",
     CG_NOT_CONVERGED: "the pressure solve did not reach its tolerance",
     PPE_OVERFLOW: "PPE row capacity (ppe_neighbors) overflow",
+    NEAR_OVERFLOW: "near table capacity (near_neighbors) overflow",
 }
 
 
@@ -57,17 +60,23 @@ def describe_errors(flags: int) -> list[str]:
 class NeighborTable(NamedTuple):
     """index (n_active, K) int32: neighbour ids, padded with the row's own id;
     mask (n_active, K) bool: which columns are real neighbours;
-    count (n_active,) int32: neighbours within the search radius (may exceed K on overflow)."""
+    count (n_active,) int32: neighbours within the search radius (may exceed K on overflow);
+    near_index, near_mask (n_active, Kn): the near table, the neighbours within
+    Config.near_radius in the first Kn = Config.near_columns columns (the table itself when
+    Kn = K)."""
 
     index: jnp.ndarray
     mask: jnp.ndarray
     count: jnp.ndarray
+    near_index: jnp.ndarray
+    near_mask: jnp.ndarray
 
 
 class SearchStats(NamedTuple):
     flags: jnp.ndarray  # int32 error bits
     max_count: jnp.ndarray  # largest neighbour count seen
     max_row: jnp.ndarray  # row_capacity the fullest stencil row needs
+    max_near: jnp.ndarray  # largest near-table count seen (near_neighbors it needs)
 
 
 def compact_columns(mask: jnp.ndarray, capacity: int) -> jnp.ndarray:
@@ -180,9 +189,38 @@ def build(config: Config, position: jnp.ndarray) -> tuple[NeighborTable, SearchS
     )
     max_count = jnp.max(count)
     max_row = jnp.max(row_need)
+    near_index, near_mask, near_count = near_table(config, position, index, mask)
+    max_near = jnp.max(near_count)
     flags = (
         jnp.where(jnp.any(row_overflow), CELL_OVERFLOW, 0)
         | jnp.where(max_count > k_max, NEIGHBOR_OVERFLOW, 0)
         | jnp.where(jnp.any(outside), OUT_OF_DOMAIN, 0)
+        | jnp.where(max_near > config.near_columns, NEAR_OVERFLOW, 0)
     ).astype(jnp.int32)
-    return NeighborTable(index, mask, count), SearchStats(flags, max_count, max_row)
+    table = NeighborTable(index, mask, count, near_index, near_mask)
+    return table, SearchStats(flags, max_count, max_row, max_near)
+
+
+def near_table(
+    config: Config, position: jnp.ndarray, index: jnp.ndarray, mask: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """(near_index, near_mask (n_active, Kn), near_count (n_active,)): the columns of the
+    table (index, mask) built at `position` whose neighbour lies within r_n = Config.near_radius
+    = (re_density + skin) l0, packed in their order into Kn = Config.near_columns columns.
+
+    Exact for the same steps as the table: while no particle has moved more than skin/2 from
+    `position`, every pair now closer than re_density l0 was closer than r_n there. With
+    Kn = K it is the table itself. A row with more than Kn keeps its first Kn (the caller
+    flags NEAR_OVERFLOW from near_count: nothing is dropped silently)."""
+    rx = position[index, 0] - position[: index.shape[0], None, 0]
+    ry = position[index, 1] - position[: index.shape[0], None, 1]
+    near = mask & (rx * rx + ry * ry < config.near_radius**2)
+    count = jnp.sum(near, axis=1, dtype=jnp.int32)
+    k, kn = index.shape[1], config.near_columns
+    if kn >= k:
+        return index, mask, count
+    column = compact_columns(near, kn).T  # (n_active, Kn), K where a row has fewer
+    kept = column < k
+    rows = jnp.arange(index.shape[0], dtype=index.dtype)[:, None]
+    picked = jnp.take_along_axis(index, jnp.where(kept, column, 0), axis=1)
+    return jnp.where(kept, picked, rows), kept, count

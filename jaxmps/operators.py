@@ -61,18 +61,21 @@ def sum_along(p: Pairs, a: jnp.ndarray) -> jnp.ndarray:
     return jnp.stack([jnp.sum(a * p.rx[:n], axis=1), jnp.sum(a * p.ry[:n], axis=1)], axis=1)
 
 
-def pairs(config: Config, position: jnp.ndarray, table: NeighborTable) -> Pairs:
-    """Pair vectors, distances and both weights for the active particles at `position`."""
-    rx = difference(position[:, 0], table.index)
-    ry = difference(position[:, 1], table.index)
+def pairs(config: Config, position: jnp.ndarray, table: NeighborTable, near: bool = False) -> Pairs:
+    """Pair vectors, distances and both weights for the active particles at `position`, over
+    the whole table or (near=True) its near table: the neighbours within (re_density + skin)
+    l0, all that the passes at re_density see (w_laplacian is then cut at that radius)."""
+    index, mask = (table.near_index, table.near_mask) if near else (table.index, table.mask)
+    rx = difference(position[:, 0], index)
+    ry = difference(position[:, 1], index)
     dist2 = rx * rx + ry * ry
-    real = table.mask & (dist2 > 0)
+    real = mask & (dist2 > 0)
     dist = jnp.sqrt(jnp.where(real, dist2, 1.0))
     dist = jnp.where(real, dist, 0.0)
     w_n = kernels.weight(dist, config.re_density * config.l0)
     w_l = kernels.weight(dist, config.re_laplacian * config.l0)
-    active = table.mask & (table.index < config.n_active)
-    return Pairs(table.index, rx, ry, dist, w_n, w_l, active)
+    active = mask & (index < config.n_active)
+    return Pairs(index, rx, ry, dist, w_n, w_l, active)
 
 
 def number_density(p: Pairs) -> jnp.ndarray:

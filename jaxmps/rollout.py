@@ -9,10 +9,11 @@ import math
 import jax
 import numpy as np
 
-from jaxmps.config import Config
+from jaxmps.config import OPTIONAL_CAPACITIES, Config
 from jaxmps.neighbors import (
     CAPACITY_OVERFLOW,
     CELL_OVERFLOW,
+    NEAR_OVERFLOW,
     NEIGHBOR_OVERFLOW,
     PPE_OVERFLOW,
     describe_errors,
@@ -25,6 +26,7 @@ CAPACITIES = (
     (CELL_OVERFLOW, "max_row", "row_capacity"),
     (NEIGHBOR_OVERFLOW, "max_neighbors", "max_neighbors"),
     (PPE_OVERFLOW, "ppe_neighbors", "ppe_neighbors"),
+    (NEAR_OVERFLOW, "near_neighbors", "near_neighbors"),
 )
 
 
@@ -38,6 +40,8 @@ def grow_capacities(config: Config, flags: int, diag: Diagnostics) -> Config:
             seen = int(np.max(np.asarray(getattr(diag, seen_in))))
             if name == "ppe_neighbors":
                 changes[name] = max(math.ceil(1.2 * seen) + 1, config.ppe_columns + 1)
+            elif name == "near_neighbors":
+                changes[name] = max(math.ceil(1.25 * seen), math.ceil(1.5 * config.near_columns))
             else:
                 current = getattr(config, name)
                 changes[name] = max(math.ceil(1.25 * seen), math.ceil(1.5 * current))
@@ -139,7 +143,7 @@ def fit_capacities(
             sized = {
                 name: math.ceil(margin * int(np.max(np.asarray(getattr(diag, seen_in))))) + 1
                 for _, seen_in, name in CAPACITIES
-                if name != "ppe_neighbors" or config.ppe_neighbors is not None
+                if name not in OPTIONAL_CAPACITIES or getattr(config, name) is not None
             }
             return dataclasses.replace(scene, config=config.replace(**sized))
         config = grow_capacities(config, overflow, diag)

@@ -50,6 +50,7 @@ class Diagnostics(NamedTuple):
     max_neighbors: jnp.ndarray
     max_row: jnp.ndarray
     ppe_neighbors: jnp.ndarray  # the most couplings of one PPE row (Config.ppe_neighbors)
+    near_neighbors: jnp.ndarray  # the most neighbours of one near-table row (near_neighbors)
     rebuilt: jnp.ndarray  # neighbour searches in the step (0: the last table was still exact)
     max_displacement: jnp.ndarray  # max |x* - x_table| / l0 after the collision step
     flags: jnp.ndarray
@@ -62,6 +63,7 @@ class _Search(NamedTuple):
     flags: jnp.ndarray
     max_count: jnp.ndarray
     max_row: jnp.ndarray
+    max_near: jnp.ndarray
     rebuilt: jnp.ndarray
 
 
@@ -72,7 +74,9 @@ def _max_shift(config: Config, x: jnp.ndarray, ref: jnp.ndarray) -> jnp.ndarray:
 
 def _search(config: Config, x: jnp.ndarray) -> _Search:
     table, stats = neighbors.build(config, x)
-    return _Search(table, x, stats.flags, stats.max_count, stats.max_row, jnp.asarray(1))
+    return _Search(
+        table, x, stats.flags, stats.max_count, stats.max_row, stats.max_near, jnp.asarray(1)
+    )
 
 
 def _refresh(config: Config, s: _Search, x: jnp.ndarray) -> _Search:
@@ -84,6 +88,7 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray) -> _Search:
             flags=new.flags | s.flags,
             max_count=jnp.maximum(new.max_count, s.max_count),
             max_row=jnp.maximum(new.max_row, s.max_row),
+            max_near=jnp.maximum(new.max_near, s.max_near),
             rebuilt=s.rebuilt + 1,
         )
 
@@ -138,8 +143,9 @@ def advance(
     # 1. neighbours
     search = _refresh(config, search, x0)
 
-    # 2. explicit viscosity + body force
+    # 2. explicit viscosity + body force (the passes at re_density take the near table)
     pairs_n = operators.pairs(config, x0, search.table)
+    near_n = operators.pairs(config, x0, search.table, near=True)  # before any new search
     lap_u = operators.laplacian(config, pairs_n, u0)[:nf]
     if params.motion is None:
         body = params.gravity
@@ -149,26 +155,27 @@ def advance(
     u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
     x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star)
-    pairs_star = operators.pairs(config, x_star, search.table)
 
     # 3. collision safeguard
     if config.collision:
         with jax.named_scope("collision"):
-            x_star, u_star = collide(config, pairs_star, x_star, u_star, dt)
+            near_star = operators.pairs(config, x_star, search.table, near=True)
+            x_star, u_star = collide(config, near_star, x_star, u_star, dt)
             search = _refresh(config, search, x_star)  # a violent collision may outrun the skin
-            pairs_star = operators.pairs(config, x_star, search.table)
+    pairs_star = operators.pairs(config, x_star, search.table)
+    near_star = operators.pairs(config, x_star, search.table, near=True)
     displacement = _max_shift(config, x_star, search.origin)
 
     # 4. number density and free surface
-    n_star = operators.number_density(pairs_star)
+    n_star = operators.number_density(near_star)
     surface = n_star < config.surface_beta * config.n0
 
     # 5. pressure
     if config.source == "density":
         source = pressure.density_source(config, params, n_star)
     else:
-        n_ref = operators.number_density(pairs_n) if config.density_reference == "start" else n_star
-        div_u = operators.divergence(config, pairs_n, u_star)
+        n_ref = operators.number_density(near_n) if config.density_reference == "start" else n_star
+        div_u = operators.divergence(config, near_n, u_star)
         source = pressure.mixed_source(config, params, div_u, n_ref)
     neumann = config.wall_condition == "neumann" and config.n_dummy > 0
     if neumann:
@@ -188,7 +195,7 @@ def advance(
         p_all = jnp.maximum(p_all, 0.0)
 
     # 6. pressure correction
-    grad_p = operators.pressure_gradient(config, pairs_star, p_all)[:nf]
+    grad_p = operators.pressure_gradient(config, near_star, p_all)[:nf]
     du = -dt / params.rho * grad_p
     velocity = u_star.at[:nf].add(du)
     position = x_star.at[:nf].add(dt * du)
@@ -199,8 +206,8 @@ def advance(
     if config.shifting:
         with jax.named_scope("shifting"):
             search = _refresh(config, search, position)
-            pairs_new = operators.pairs(config, position, search.table)
-            dr = shifting.shift(config, pairs_new, surface, u_max, params.shift_coefficient, dt)
+            near_new = operators.pairs(config, position, search.table, near=True)
+            dr = shifting.shift(config, near_new, surface, u_max, params.shift_coefficient, dt)
             position = position.at[:nf].add(dr)
 
     # diagnostics and error flags
@@ -234,6 +241,7 @@ def advance(
         max_neighbors=search.max_count,
         max_row=search.max_row,
         ppe_neighbors=system.needed,
+        near_neighbors=search.max_near,
         rebuilt=search.rebuilt.astype(jnp.int32),
         max_displacement=displacement,
         flags=flags,

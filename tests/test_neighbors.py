@@ -69,6 +69,34 @@ def test_overflow_is_flagged_not_silent(which):
         assert int(stats.max_count) == true_max  # the true count is reported for regrowth
 
 
+def test_near_table_is_the_table_within_the_near_radius():
+    """The near table holds exactly the neighbours within (re_density + skin) l0, in the
+    table's order; too few columns set NEAR_OVERFLOW and report the true need."""
+    rng = np.random.default_rng(3)
+    x = rng.uniform([0, 0], [2.0, 1.5], size=(600, 2))
+    c = _config(600, 450)
+    expected = brute_force(x, 450, c.near_radius)
+    need = max(len(s) for s in expected)
+    assert need < c.max_neighbors
+    table, stats = build(c.replace(near_neighbors=need), jnp.asarray(x))
+    assert int(stats.flags) == 0 and int(stats.max_near) == need
+    assert table.near_index.shape == (450, need)
+    near_sets = table_sets(table._replace(index=table.near_index, mask=table.near_mask))
+    assert near_sets == expected
+    # the near columns keep the order of the table's columns
+    index, mask = np.asarray(table.index), np.asarray(table.mask)
+    near_index, near_mask = np.asarray(table.near_index), np.asarray(table.near_mask)
+    for i in range(0, 450, 37):
+        in_near = [j for j in index[i][mask[i]] if j in set(expected[i])]
+        assert near_index[i][near_mask[i]].tolist() == in_near
+    _, stats = build(c.replace(near_neighbors=need - 1), jnp.asarray(x))
+    assert int(stats.flags) & neighbors.NEAR_OVERFLOW
+    assert int(stats.max_near) == need
+    assert "near_neighbors" in " ".join(neighbors.describe_errors(int(stats.flags)))
+    with pytest.raises(ValueError, match="near_neighbors"):
+        c.replace(near_neighbors=0)
+
+
 def test_particle_outside_domain_is_flagged_and_index_stays_valid():
     rng = np.random.default_rng(2)
     x = rng.uniform([0, 0], [2.0, 1.5], size=(100, 2))

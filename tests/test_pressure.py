@@ -80,20 +80,24 @@ def check_implicit_gradient(c, params, sysm):
 
 
 @pytest.mark.parametrize("method", ["classic", "sun"])
-def test_packed_ppe_rows_leave_the_step_unchanged(jit_step, method):
+def test_packed_ppe_rows_and_near_table_leave_the_step_unchanged(jit_step, method):
     """Packing the PPE couplings into ppe_neighbors columns (fewer than K) is a relabelling of
-    the same matrix: the same CG iterations and the same states, to rounding."""
+    the same matrix, and the passes at re_density see the same neighbours in the near table
+    (near_neighbors columns) as in the whole table, where the rest have zero weight: the same
+    CG iterations and the same states, to rounding."""
     s = scenes.dam_break(l0=0.146 / 8, method=method)
     c = s.config
-    assert c.ppe_columns < c.max_neighbors
+    assert c.ppe_columns < c.max_neighbors and c.near_columns < c.max_neighbors
     states = {}
-    for name, config in (("packed", c), ("full", c.replace(ppe_neighbors=None))):
+    full = c.replace(ppe_neighbors=None, near_neighbors=None)
+    for name, config in (("packed", c), ("full", full)):
         state, iters = s.state, []
         for _ in range(5):
             state, diag = jit_step(config, s.params, state)
             iters.append(int(diag.cg_iterations))
             assert int(diag.flags) == 0
             assert int(diag.ppe_neighbors) <= c.ppe_columns
+            assert int(diag.near_neighbors) <= c.near_columns
         states[name] = (state, iters)
     (packed, it_packed), (full, it_full) = states["packed"], states["full"]
     assert it_packed == it_full

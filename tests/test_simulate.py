@@ -14,7 +14,7 @@ def test_capacity_overflow_regrows_and_gives_the_same_answer(tmp_path):
     ref = jaxmps.simulate(s, 0.02, progress=False, save_every=5)
     small = scenes.Scene(
         s.name,
-        s.config.replace(max_neighbors=8, row_capacity=6, ppe_neighbors=5),
+        s.config.replace(max_neighbors=8, row_capacity=6, ppe_neighbors=5, near_neighbors=4),
         s.params,
         s.state,
         s.kinds,
@@ -26,6 +26,7 @@ def test_capacity_overflow_regrows_and_gives_the_same_answer(tmp_path):
     assert r.summary["regrows"] >= 1
     assert r.summary["max_neighbors"] >= int(ref.diagnostics["max_neighbors"].max())
     assert r.summary["ppe_neighbors"] >= int(ref.diagnostics["ppe_neighbors"].max())
+    assert r.summary["near_neighbors"] >= int(ref.diagnostics["near_neighbors"].max())
     np.testing.assert_allclose(r.positions, ref.positions, rtol=0, atol=1e-12)
     assert io.load(tmp_path / "result.h5").status == "complete"
 

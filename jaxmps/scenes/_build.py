@@ -196,10 +196,11 @@ def viscous_dt_limit(config: Config, nu: float) -> float:
 def size_capacities(
     config: Config, position: np.ndarray, margin: float = 1.3, ppe_margin: float = 1.2
 ) -> Config:
-    """Row capacity, K and the PPE row columns from the initial configuration with a margin
-    (the driver grows them further if a run overflows). The PPE bound is the most
-    neighbours within re_laplacian l0 (dummies included): 28 on a square lattice; the 5k dam
-    break needed 33 at t = 0.25 s, after the impact (session 7)."""
+    """Row capacity, K, the near table and the PPE row columns from the initial configuration
+    with a margin (the driver grows them further if a run overflows). The near table is sized
+    like K, from the most neighbours within (re_density + skin) l0 (20 on a square lattice).
+    The PPE bound is the most neighbours within re_laplacian l0 (dummies included): 28 on a
+    square lattice; the 5k dam break needed 33 at t = 0.25 s, after the impact (session 7)."""
     ncx, ncy = config.grid_shape
     cell = np.floor((position - np.asarray(config.domain_lo)) / config.cell_size).astype(int)
     require(
@@ -222,6 +223,7 @@ def size_capacities(
         row_capacity=int(math.ceil(margin * int(stats.max_row))) + 2,
         max_neighbors=int(math.ceil(margin * int(stats.max_count))) + 2,
         ppe_neighbors=int(math.ceil(ppe_margin * int(near.max_count))) + 1,
+        near_neighbors=int(math.ceil(margin * int(stats.max_near))) + 2,
     )
 
 
