@@ -1,6 +1,7 @@
 """One semi-implicit MPS step, readable top to bottom.
 
-    1. neighbours of x^n (radius (re + skin) l0)
+    1. neighbours of x^n (radius (re + skin) l0), and the near table of those within
+       (re_density + skin) l0 that the passes at re_density walk (neighbors.near_table)
     2. explicit part:    u* = u^n + dt (nu <lap u>^n + g),   x* = x^n + dt u*
     3. collision safeguard on approaching pairs closer than collision_distance l0 (switch);
        the table is refreshed again if the collision moved a particle past the skin
