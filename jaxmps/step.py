@@ -145,8 +145,8 @@ def advance(
     search = _refresh(config, search, x0)
 
     # 2. explicit viscosity + body force (the passes at re_density take the near table)
-    pairs_n = operators.pairs(config, x0, search.table)
-    near_n = operators.pairs(config, x0, search.table, near=True)  # before any new search
+    table_n = search.table  # exact at x^n (the refreshes below may search again at x*)
+    pairs_n = operators.pairs(config, x0, table_n)
     lap_u = operators.laplacian(config, pairs_n, u0)[:nf]
     if params.motion is None:
         body = params.gravity
@@ -175,6 +175,7 @@ def advance(
     if config.source == "density":
         source = pressure.density_source(config, params, n_star)
     else:
+        near_n = operators.pairs(config, x0, table_n, near=True)
         n_ref = operators.number_density(near_n) if config.density_reference == "start" else n_star
         div_u = operators.divergence(config, near_n, u_star)
         source = pressure.mixed_source(config, params, div_u, n_ref)

@@ -218,11 +218,13 @@ def size_capacities(
     search = jax.jit(neighbors.build, static_argnums=0)
     _, stats = search(probe, jnp.asarray(position))
     assert int(stats.flags) == 0, neighbors.describe_errors(int(stats.flags))
-    _, near = search(probe.replace(skin=0.0, re_density=config.re_laplacian), jnp.asarray(position))
+    _, coupled = search(
+        probe.replace(skin=0.0, re_density=config.re_laplacian), jnp.asarray(position)
+    )
     return config.replace(
         row_capacity=int(math.ceil(margin * int(stats.max_row))) + 2,
         max_neighbors=int(math.ceil(margin * int(stats.max_count))) + 2,
-        ppe_neighbors=int(math.ceil(ppe_margin * int(near.max_count))) + 1,
+        ppe_neighbors=int(math.ceil(ppe_margin * int(coupled.max_count))) + 1,
         near_neighbors=int(math.ceil(margin * int(stats.max_near))) + 2,
     )
 
