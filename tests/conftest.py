@@ -1,7 +1,17 @@
 import gc
 import os
 
-import jax
+# The tests check what the solver computes, not how fast: compile them without LLVM's
+# optimisation passes. The suite's time is mostly XLA:CPU compilation (a gradient test: 36 -> 25
+# s serially); the few steps each test runs barely notice the slower code. Benchmarks, the
+# experiments and users keep the default. Set before jax starts its backend (and inherited by
+# the notebooks' kernels).
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
+    ).strip()
+
+import jax  # noqa: E402
 import numpy as np
 import pytest
 
