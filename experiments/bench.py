@@ -161,22 +161,29 @@ def triad_bandwidth(n: int = 2**24) -> float:
 # ---------------------------------------------------------------- jaxmps forward
 
 
-def capture_system(config, params, state):
-    """The PPE system and warm start that `step.step` hands to `pressure.solve` at `state`."""
-    original = pressure.solve
+def capture_system(config, params, state, with_position: bool = False):
+    """The PPE system and warm start that `step.step` hands to `pressure.solve` at `state`
+    (and, with_position=True, the positions of the unknowns it was assembled at)."""
+    original, original_assemble = pressure.solve, pressure.assemble
     captured = {}
 
     def spy(config_, system, x0):
         captured["args"] = (system, x0)
         return original(config_, system, x0)
 
+    def spy_assemble(config_, params_, p, dirichlet, source, neumann=None, position=None):
+        captured["position"] = None if position is None else position[: config_.n_active]
+        return original_assemble(config_, params_, p, dirichlet, source, neumann, position)
+
     @functools.partial(jax.jit, static_argnums=0)
     def traced(config, params, state):
-        pressure.solve = spy
+        pressure.solve, pressure.assemble = spy, spy_assemble
         try:
             sys.modules["jaxmps.step"].step(config, params, state)
         finally:
-            pressure.solve = original
+            pressure.solve, pressure.assemble = original, original_assemble
+        if with_position:
+            return (*captured["args"], captured["position"])
         return captured["args"]
 
     return traced(config, params, state)

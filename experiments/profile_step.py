@@ -1,12 +1,13 @@
 """Where the compiled step spends its time, by source line (XLA:CPU profiler).
 
     python experiments/profile_step.py [--size 5k] [--method sun] [--steps 10] [--top 30]
+        [--config '{"mg_cell": 4.0}'] [--tag NAME]
 
 Compiles the benchmark's dam break (`bench.make_scene`) as one `run_steps` chunk, warms it up,
 runs it once under `jax.profiler.trace(create_perfetto_trace=True)`, and attributes every
 executed thunk (fusion, gather, scatter, ...) to the jaxmps source line it came from, through
 the stack-frame tables (FileNames / FileLocations / StackFrames, `stack_frame_id=`) of the
-optimised HLO. Prints and writes `results/profile_step_<size>_<method>.{md,csv}`: ms per step
+optimised HLO. Prints and writes `results/profile_step_<size>_<method>[_TAG].{md,csv}`: ms per step
 per source line (innermost jaxmps frame and its caller), thunk count per step, share.
 
 Read it as a ranking, not a measurement: the profiler adds a cost to each of the ~1,000 thunks
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import glob
 import gzip
 import json
@@ -86,9 +88,12 @@ def main() -> None:
     ap.add_argument("--method", default="sun")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--top", type=int, default=30)
+    ap.add_argument("--config", default="{}", help="JSON dict of Config fields to replace")
+    ap.add_argument("--tag", default="", help="suffix of the result files")
     args = ap.parse_args()
 
     scene = make_scene(args.size, args.method)
+    scene = dataclasses.replace(scene, config=scene.config.replace(**json.loads(args.config)))
     config, params, state = scene.config, scene.params, scene.state
     compiled = run_steps.lower(config, params, state, args.steps).compile()
     state, _ = jax.block_until_ready(compiled(params, state))
@@ -118,7 +123,8 @@ def main() -> None:
         for src, us in total.most_common(args.top)
     ]
     print(f"attributed: {attributed / 1e3 / args.steps:.1f} ms per step (profiled)")
-    write_table(f"profile_step_{args.size}_{args.method}", rows)
+    tag = f"_{args.tag}" if args.tag else ""
+    write_table(f"profile_step_{args.size}_{args.method}{tag}", rows)
 
 
 if __name__ == "__main__":
