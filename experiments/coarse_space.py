@@ -23,8 +23,9 @@ reach.
 - `hybrid, shipped grid cycle`: the hybrid with the shipped grid V-cycle as A_c^-1.
 - `fine sweeps nu`: nu Jacobi sweeps before and after the shipped grid cycle (2 nu matvecs).
 
-`fine_matvecs` counts the matvecs with A per CG iteration, CG's own included, as the shipped
-code would do them (the residual after a coarse correction from the stored rows of A P, as
+`coarse_unknowns`: the non-empty cells (or nodes) of the first coarse level. `fine_matvecs`
+counts the matvecs with A per CG iteration, CG's own included, as the shipped code would do
+them (the residual after a coarse correction from the stored rows of A P, as
 `multigrid.precondition` does): the cost that an iteration count must be weighed against.
 Writes results/coarse_space_<size>_<method>[_TAG].{md,csv}.
 """
@@ -196,7 +197,7 @@ def main() -> None:
         )
         print(out[-1], flush=True)
 
-    cells = sum(int(np.prod(g)) for g in multigrid.grid_shapes(config))
+    cells = np.unique(cell[cell < ny * nx]).size  # the non-empty cells of the first level
     row(
         "vcycle",
         config.mg_cell,
