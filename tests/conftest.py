@@ -2,10 +2,10 @@ import gc
 import os
 
 # The tests check what the solver computes, not how fast: compile them without LLVM's
-# optimisation passes. The suite's time is mostly XLA:CPU compilation (a gradient test: 36 -> 25
-# s serially); the few steps each test runs barely notice the slower code. Benchmarks, the
-# experiments and users keep the default. Set before jax starts its backend (and inherited by
-# the notebooks' kernels).
+# optimisation passes. The suite's time is mostly XLA:CPU compilation (two gradient tests
+# alone: 36 -> 25 s; the suite 640 -> 476 s); the few steps each test runs barely notice it.
+# Benchmarks, the experiments and users keep the default. Set before jax starts its backend
+# (and inherited by the notebooks' kernels).
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
