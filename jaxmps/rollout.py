@@ -40,10 +40,8 @@ def grow_capacities(config: Config, flags: int, diag: Diagnostics) -> Config:
             seen = int(np.max(np.asarray(getattr(diag, seen_in))))
             if name == "ppe_neighbors":
                 changes[name] = max(math.ceil(1.2 * seen) + 1, config.ppe_columns + 1)
-            elif name == "near_neighbors":
-                changes[name] = max(math.ceil(1.25 * seen), math.ceil(1.5 * config.near_columns))
-            else:
-                current = getattr(config, name)
+            else:  # near_neighbors may be None (the table itself): its columns in use
+                current = config.near_columns if name == "near_neighbors" else getattr(config, name)
                 changes[name] = max(math.ceil(1.25 * seen), math.ceil(1.5 * current))
     return config.replace(**changes)
 
