@@ -8,7 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxmps import presets, scenes  # noqa: E402
+from jaxmps import compile_cache, presets, scenes  # noqa: E402
 from jaxmps.calibrate import CalibrationError, calibrate  # noqa: E402
 from jaxmps.config import DUMMY, FLUID, WALL, Config  # noqa: E402
 from jaxmps.rollout import fit_capacities, rollout  # noqa: E402
@@ -32,6 +32,7 @@ __all__ = [
     "SimulationError",
     "scenes",
     "presets",
+    "compile_cache",
     "calibrate",
     "CalibrationError",
 ]

@@ -254,6 +254,7 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
         t_end=float(result.times[-1]),
         frames=len(result.times),
         resumed=resume,
+        compile_cache=_cache_summary(args),
     )
     if scene.name == "dam-break":
         err = validation.dam_break_errors(result)
@@ -282,6 +283,29 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
             + f"; summary: {summary_path}"
         )
     return 0
+
+
+def _add_cache_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="persistent compilation cache (default $JAXMPS_CACHE_DIR or ~/.cache/jaxmps/xla)",
+    )
+    p.add_argument(
+        "--no-cache", action="store_true", help="compile afresh, without the persistent cache"
+    )
+
+
+def _cache_summary(args: argparse.Namespace) -> dict | None:
+    """Where the compiled programs came from: the cache directory, programs loaded from it,
+    programs written to it, compile seconds saved (None with --no-cache)."""
+    if args.no_cache:
+        return None
+    from jaxmps import compile_cache
+
+    now = compile_cache.statistics()
+    counts = {k: now[k] - args.cache_counts[k] for k in now}  # this command's only
+    return dict(directory=str(args.cache_dir), **counts)
 
 
 def _result_path(path: str) -> str:
@@ -451,6 +475,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
         truncate=args.truncate,
         errors=errors,
         files=files,
+        compile_cache=_cache_summary(args),
     )
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
@@ -500,6 +525,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
+    _add_cache_options(p)
     p.set_defaults(func=run)
 
     a = sub.add_parser("animate", help="MP4 (ffmpeg) or GIF of a result, coloured by pressure")
@@ -545,8 +571,14 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", default=None, help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
+    _add_cache_options(c)
     c.set_defaults(func=calibrate_command)
     args = parser.parse_args(argv)
+    if hasattr(args, "no_cache") and not args.no_cache:  # before anything compiles
+        from jaxmps import compile_cache
+
+        args.cache_dir = compile_cache.enable(args.cache_dir)
+        args.cache_counts = compile_cache.statistics()
     rc = args.func(args)
     if rc == INTERRUPTED and argv is None:
         # Ctrl-C: the result file is closed by now. Interrupting XLA (in a compilation, say)

@@ -11,6 +11,23 @@ if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
         os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
     ).strip()
 
+# Compiled programs persist between runs of the suite, in JAX's compilation cache (keyed by
+# the program, the XLA flags above, the jax version and the machine; what runs is the
+# executable XLA built, so results are the same). On an unchanged tree a re-run took 169 s
+# instead of 437 s; a fresh machine (CI) gains nothing (413 s with a cold cache). The CLI's
+# tests use it too (jaxmps/compile_cache.py keeps a directory JAX already has). Off with
+# JAX_ENABLE_COMPILATION_CACHE=false; the directory is emptied once it passes 2 GB.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import shutil
+    from pathlib import Path
+
+    _cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "jaxmps"
+    _cache = _cache / "xla-tests"
+    if sum(f.stat().st_size for f in _cache.glob("*") if f.is_file()) > 2**31:
+        shutil.rmtree(_cache, ignore_errors=True)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+
 import jax  # noqa: E402
 import numpy as np
 import pytest

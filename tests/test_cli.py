@@ -43,3 +43,32 @@ def test_cli_help_lists_scenes(capsys):
         cli.main(["run", "--help"])
     text = capsys.readouterr().out
     assert "dam-break" in text and "hydrostatic" in text and "tank_width" in text
+
+
+def test_cli_second_process_loads_compiled_programs_from_the_cache(tmp_path):
+    """A second process running the same scene loads its programs from the persistent cache
+    (no compile, none written) and computes bit-identical frames."""
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    env = dict(os.environ, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+    summaries, frames = [], []
+    for run in ("first", "second"):
+        out = tmp_path / run
+        args = ["run", "hydrostatic", "--l0", "0.05", "--t-end", "0.01", "--out", str(out)]
+        args += ["--json", "--quiet", "--cache-dir", str(tmp_path / "cache")]
+        done = subprocess.run(
+            [sys.executable, "-m", "jaxmps.cli", *args], env=env, capture_output=True, text=True
+        )
+        assert done.returncode == 0, done.stderr
+        summaries.append(json.loads(done.stdout)["compile_cache"])
+        frames.append(io.load(out / "result.h5"))
+    first, second = summaries
+    assert first["writes"] >= 1 and first["hits"] == 0
+    assert second["hits"] == first["writes"] and second["writes"] == 0
+    assert second["directory"] == str(tmp_path / "cache")
+    np.testing.assert_array_equal(frames[0].positions, frames[1].positions)
+    np.testing.assert_array_equal(frames[0].pressures, frames[1].pressures)
