@@ -183,9 +183,17 @@ def build(config: Config, position: jnp.ndarray) -> tuple[NeighborTable, SearchS
         index = jnp.where(mask, cand[jnp.where(mask, column, 0)], i)
         return index, mask, count, jnp.max(jnp.stack(need)), jnp.any(jnp.stack(overflow))
 
-    ids = jnp.arange(config.n_active, dtype=jnp.int32)
-    index, mask, count, row_need, row_overflow = jax.lax.map(
-        lambda a: rows_of(*a), (ids, cell[: config.n_active]), batch_size=config.block_size
+    # equal blocks of at most block_size rows, the last row repeated to fill the last one:
+    # lax.map runs a remainder block as a separate vmap, which cost up to 1.75x the search
+    # (7k sun, row_capacity 23: 7,672 rows in blocks of 4,096 + 3,576: 21.0 ms; two of 3,836:
+    # 12.0 ms)
+    n = config.n_active
+    blocks = -(-n // config.block_size)
+    batch = -(-n // blocks)
+    ids = jnp.minimum(jnp.arange(blocks * batch, dtype=jnp.int32), n - 1)
+    index, mask, count, row_need, row_overflow = jax.tree_util.tree_map(
+        lambda a: a[:n],
+        jax.lax.map(lambda a: rows_of(*a), (ids, cell[ids]), batch_size=batch),
     )
     max_count = jnp.max(count)
     max_row = jnp.max(row_need)
