@@ -221,8 +221,14 @@ def size_capacities(
     _, coupled = search(
         probe.replace(skin=0.0, re_density=config.re_laplacian), jnp.asarray(position)
     )
+    # a stencil row of the fine link holds ~9 particles on the lattice, and the first
+    # disorder of a flow doubles that in some row (the sun dam break: 9 -> 18 by t = 0.02 s,
+    # one regrowth and one recompile in every run); a count's fluctuation grows like its
+    # square root, so the row margin is 3 sqrt(m) where that exceeds the relative margin
+    row_need = int(stats.max_row)
+    row_capacity = max(math.ceil(margin * row_need), row_need + math.ceil(3 * math.sqrt(row_need)))
     return config.replace(
-        row_capacity=int(math.ceil(margin * int(stats.max_row))) + 2,
+        row_capacity=row_capacity + 2,
         max_neighbors=int(math.ceil(margin * int(stats.max_count))) + 2,
         ppe_neighbors=int(math.ceil(ppe_margin * int(coupled.max_count))) + 1,
         near_neighbors=int(math.ceil(margin * int(stats.max_near))) + 2,
