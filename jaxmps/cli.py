@@ -574,11 +574,14 @@ def main(argv: list[str] | None = None) -> int:
     _add_cache_options(c)
     c.set_defaults(func=calibrate_command)
     args = parser.parse_args(argv)
-    if hasattr(args, "no_cache") and not args.no_cache:  # before anything compiles
+    if hasattr(args, "no_cache"):  # before anything compiles
         from jaxmps import compile_cache
 
-        args.cache_dir = compile_cache.enable(args.cache_dir)
-        args.cache_counts = compile_cache.statistics()
+        if args.no_cache:  # also a cache JAX_COMPILATION_CACHE_DIR would name
+            compile_cache.disable()
+        else:
+            args.cache_dir = compile_cache.enable(args.cache_dir)
+            args.cache_counts = compile_cache.statistics()
     rc = args.func(args)
     if rc == INTERRUPTED and argv is None:
         # Ctrl-C: the result file is closed by now. Interrupting XLA (in a compilation, say)

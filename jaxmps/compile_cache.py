@@ -78,6 +78,12 @@ def enable(directory: str | os.PathLike | None = None) -> Path:
     return path
 
 
+def disable() -> None:
+    """Compile every program afresh in this process, whatever cache directory JAX was given.
+    Call it before the first compile: JAX decides once per process whether it uses a cache."""
+    jax.config.update("jax_enable_compilation_cache", False)
+
+
 def statistics() -> dict:
     """Since this process enabled the cache: programs loaded from it ("hits"), programs
     compiled and written to it ("writes"), and the compile seconds the hits saved."""

@@ -72,3 +72,15 @@ def test_cli_second_process_loads_compiled_programs_from_the_cache(tmp_path):
     assert second["directory"] == str(tmp_path / "cache")
     np.testing.assert_array_equal(frames[0].positions, frames[1].positions)
     np.testing.assert_array_equal(frames[0].pressures, frames[1].pressures)
+    # --no-cache compiles afresh even where JAX_COMPILATION_CACHE_DIR names a cache
+    env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path / "jax-cache")
+    args = ["run", "hydrostatic", "--l0", "0.05", "--t-end", "0.01", "--json", "--no-cache"]
+    done = subprocess.run(
+        [sys.executable, "-m", "jaxmps.cli", *args, "--out", str(tmp_path / "third")],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["compile_cache"] is None
+    assert not any((tmp_path / "jax-cache").glob("*"))
