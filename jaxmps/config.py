@@ -69,6 +69,12 @@ class Config:
         re_laplacian: radius for the Laplacian, in units of l0 (3.1).
         skin: extra search radius in units of l0. The search at x^n serves the whole step
             while no particle moves more than skin/2 (the step searches again otherwise).
+        search_lead: a search looks ahead, at x + tau u with tau = search_lead (skin/2) l0 /
+            max|u| (the fastest fluid particle searched search_lead skin/2 ahead of itself),
+            so a particle moving straight stays within skin/2 of where it was searched
+            (1 + search_lead) times as long; 0 searches at x; below 1 (at 1 the fastest
+            particle starts on the edge of its skin/2 ball). Late in the 7k sun dam break,
+            0.5: 0.55 -> 0.40 searches per step, the step 0.937x (paired, 20 rounds).
         max_neighbors: K, columns of the neighbour table.
         ppe_neighbors: columns of the PPE matrix rows (None: K). The table holds the
             neighbours within (re + skin) l0; a PPE row couples only those within
@@ -148,6 +154,7 @@ class Config:
     re_density: float = 2.1
     re_laplacian: float = 3.1
     skin: float = 0.5
+    search_lead: float = 0.5
     max_neighbors: int = 64
     ppe_neighbors: int | None = None
     near_neighbors: int | None = None
@@ -189,6 +196,8 @@ class Config:
             problems.append("re_density and re_laplacian must be > 0 (in units of l0)")
         if self.skin < 0:
             problems.append(f"skin must be >= 0, got {self.skin}")
+        if not 0 <= self.search_lead < 1:  # at 1 the fastest particle starts on the edge
+            problems.append(f"search_lead must lie in [0, 1), got {self.search_lead}")
         if self.max_neighbors < 1 or self.row_capacity < 1:
             problems.append("max_neighbors and row_capacity must be >= 1")
         if self.ppe_neighbors is not None and self.ppe_neighbors < 1:

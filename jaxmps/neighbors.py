@@ -125,8 +125,12 @@ def cell_coordinates(config: Config, position: jnp.ndarray) -> tuple[jnp.ndarray
     return cell, outside
 
 
-def build(config: Config, position: jnp.ndarray) -> tuple[NeighborTable, SearchStats]:
-    """Neighbour table of the active particles for positions (N, 2), radius config.search_radius."""
+def build(
+    config: Config, position: jnp.ndarray, actual: jnp.ndarray | None = None
+) -> tuple[NeighborTable, SearchStats]:
+    """Neighbour table of the active particles for positions (N, 2), radius config.search_radius.
+    `actual`: where the particles are, when `position` is a search origin ahead of them
+    (step._ahead); the out-of-domain check looks there (default: position)."""
     ncx, ncy = config.grid_shape
     n_cells = ncx * ncy
     stencil = config.stencil
@@ -136,6 +140,8 @@ def build(config: Config, position: jnp.ndarray) -> tuple[NeighborTable, SearchS
     r2 = config.search_radius**2
 
     cell, outside = cell_coordinates(config, position)
+    if actual is not None:
+        outside = cell_coordinates(config, actual)[1]
     cid = cell[:, 1] * ncx + cell[:, 0]
     order = jnp.argsort(cid).astype(jnp.int32)
     # cell_start[c] = first sorted slot of cell c; cell_start[n_cells] = N (from the counts:

@@ -73,18 +73,36 @@ def _max_shift(config: Config, x: jnp.ndarray, ref: jnp.ndarray) -> jnp.ndarray:
     return jnp.max(jnp.sqrt(jnp.sum((x[:nf] - ref[:nf]) ** 2, axis=1))) / config.l0
 
 
-def _search(config: Config, x: jnp.ndarray) -> _Search:
-    table, stats = neighbors.build(config, x)
+def _ahead(config: Config, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+    """Where to search: x_o = x + tau u for the fluid, tau = search_lead (skin/2) l0 / max|u|,
+    projected into the cell grid, the box the search's out-of-domain check uses (for x inside
+    it the projection only brings x_o nearer to x; x outside stops the run)."""
+    nf = config.n_fluid
+    u_max = jnp.max(jnp.sqrt(jnp.sum(u[:nf] ** 2, axis=1)))
+    tau = config.search_lead * 0.5 * config.skin * config.l0 / jnp.where(u_max > 0, u_max, 1.0)
+    margin = 1e-4 * config.l0
+    lo = jnp.asarray(config.domain_lo, x.dtype)
+    hi = lo + config.cell_size * jnp.asarray(config.grid_shape, x.dtype) - margin
+    return jax.lax.stop_gradient(x.at[:nf].set(jnp.clip(x[:nf] + tau * u[:nf], lo, hi)))
+
+
+def _search(config: Config, x: jnp.ndarray, u: jnp.ndarray | None = None) -> _Search:
+    """A new table, searched at x or, given the velocities u, ahead of x along them
+    (Config.search_lead): exact while every particle stays within skin/2 of where it was
+    searched, so a particle moving straight keeps it (1 + search_lead) times as long."""
+    origin = x if u is None or config.search_lead == 0 else _ahead(config, x, u)
+    table, stats = neighbors.build(config, origin, actual=x)
     return _Search(
-        table, x, stats.flags, stats.max_count, stats.max_row, stats.max_near, jnp.asarray(1)
+        table, origin, stats.flags, stats.max_count, stats.max_row, stats.max_near, jnp.asarray(1)
     )
 
 
-def _refresh(config: Config, s: _Search, x: jnp.ndarray) -> _Search:
-    """The table of s if it is still exact at x, else a new search at x (stats accumulate)."""
+def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Search:
+    """The table of s if it is still exact at x, else a new search at (ahead of) x with
+    velocities u (stats accumulate)."""
 
     def again():
-        new = _search(config, x)
+        new = _search(config, x, u)
         return new._replace(
             flags=new.flags | s.flags,
             max_count=jnp.maximum(new.max_count, s.max_count),
@@ -128,7 +146,8 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
-    new_state, _, diag = advance(config, params, state, _search(config, state.position))
+    search = _search(config, state.position, state.velocity)
+    new_state, _, diag = advance(config, params, state, search)
     return new_state, diag
 
 
@@ -142,7 +161,7 @@ def advance(
     x0, u0 = state.position, state.velocity
 
     # 1. neighbours
-    search = _refresh(config, search, x0)
+    search = _refresh(config, search, x0, u0)
 
     # 2. explicit viscosity + body force (the passes at re_density take the near table)
     table_n = search.table  # exact at x^n (the refreshes below may search again at x*)
@@ -155,14 +174,15 @@ def advance(
             body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
     u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
     x_star = x0.at[:nf].add(dt * u_star[:nf])
-    search = _refresh(config, search, x_star)
+    search = _refresh(config, search, x_star, u_star)
 
     # 3. collision safeguard
     if config.collision:
         with jax.named_scope("collision"):
             near_star = operators.pairs(config, x_star, search.table, near=True)
             x_star, u_star = collide(config, near_star, x_star, u_star, dt)
-            search = _refresh(config, search, x_star)  # a violent collision may outrun the skin
+            # a violent collision may outrun the skin
+            search = _refresh(config, search, x_star, u_star)
     pairs_star = operators.pairs(config, x_star, search.table)
     near_star = operators.pairs(config, x_star, search.table, near=True)
     displacement = _max_shift(config, x_star, search.origin)
@@ -207,7 +227,7 @@ def advance(
     # 7. particle shifting
     if config.shifting:
         with jax.named_scope("shifting"):
-            search = _refresh(config, search, position)
+            search = _refresh(config, search, position, velocity)
             near_new = operators.pairs(config, position, search.table, near=True)
             dr = shifting.shift(config, near_new, surface, u_max, params.shift_coefficient, dt)
             position = position.at[:nf].add(dr)
@@ -264,6 +284,6 @@ def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
         return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt))), diag
 
     (final, _), diags = jax.lax.scan(
-        body, (state, _search(config, state.position)), None, length=n_steps
+        body, (state, _search(config, state.position, state.velocity)), None, length=n_steps
     )
     return final, diags
