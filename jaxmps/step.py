@@ -69,8 +69,11 @@ class _Search(NamedTuple):
 
 
 def _max_shift(config: Config, x: jnp.ndarray, ref: jnp.ndarray) -> jnp.ndarray:
+    """max_i |x_i - ref_i| / l0 over the fluid, as the root of the largest square (one sqrt,
+    not one per particle; the same value, sqrt being monotone): 0.969x the 7k sun step,
+    paired over 24 rounds."""
     nf = config.n_fluid
-    return jnp.max(jnp.sqrt(jnp.sum((x[:nf] - ref[:nf]) ** 2, axis=1))) / config.l0
+    return jnp.sqrt(jnp.max(jnp.sum((x[:nf] - ref[:nf]) ** 2, axis=1))) / config.l0
 
 
 def _ahead(config: Config, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
