@@ -1,6 +1,7 @@
 """The step late in a flow, where the start-phase benchmark does not look.
 
-    python experiments/late_phase.py [--size 7k] [--method sun] [--t-end 0.25] [--tag NAME]
+    python experiments/late_phase.py [--size 7k] [--method sun] [--t-end 0.25]
+        [--config '{"search_lead": 0.0}'] [--tag NAME]
 
 Runs the benchmark's dam break (`bench.make_scene`) with the host driver to t_end (capacities
 grown as a user's run grows them), then reports: per 0.05 s window, the neighbour searches per
@@ -13,6 +14,7 @@ results/late_phase_<size>_<method>[_TAG]{,_windows}.{md,csv}.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import jax
@@ -43,10 +45,11 @@ def main() -> None:
     ap.add_argument("--size", default="7k")
     ap.add_argument("--method", default="sun")
     ap.add_argument("--t-end", type=float, default=0.25)
+    ap.add_argument("--config", default="{}", help="JSON dict of Config fields to override")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
 
-    scene = make_scene(args.size, args.method)
+    scene = make_scene(args.size, args.method, **json.loads(args.config))
     t0 = time.perf_counter()
     result = jaxmps.simulate(scene, t_end=args.t_end, progress=False)
     wall = time.perf_counter() - t0
@@ -72,6 +75,7 @@ def main() -> None:
     row = dict(
         size=args.size,
         method=args.method,
+        config=args.config,
         t_end=float(result.times[-1]),
         run_s=wall,
         regrows=result.summary["regrows"],

@@ -1,12 +1,14 @@
 """Paired A/B of Config variants of the dam-break step, in one process, alternating chunks.
 
     python experiments/variant_ab.py '{"near_neighbors": null}' '{}' [--size 7k]
-        [--method sun] [--rounds 10] [--steps 20] [--tag NAME]
+        [--method sun] [--rounds 10] [--steps 20] [--from-time T] [--tag NAME]
 
 Each VARIANT is a JSON dict of Config fields that replace the scene's (`{}`: the scene as
-built). Runs `bench.make_scene(size, method)` for 20 steps, compiles one `--steps`-step
-chunk per variant from that state, and times every variant once per round, in reverse order
-on every other round, so that the machine's drift (2x within minutes, README "Performance")
+built). Runs `bench.make_scene(size, method)` for 20 steps (with `--from-time T`: through the
+host driver to t = T, with the capacities that run grew, to time a developed flow), compiles
+one `--steps`-step chunk per variant from that state, and times every variant once per
+round, in reverse order on every other round, so that the machine's drift (2x within
+minutes, README "Performance")
 enters each round's ratio to the first variant as little as possible. This resolves effects
 of a few per cent that separate processes (`step_ab.py`) cannot: in session 10 three
 alternating-process rounds of the same code read 0.65-1.31, the paired rounds here 0.85 ± 0.03
@@ -25,10 +27,12 @@ import json
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from _table import write_table
 from bench import make_scene
 
+import jaxmps
 from jaxmps.rollout import run_steps
 
 step_module = importlib.import_module("jaxmps.step")  # the package exports the function `step`
@@ -41,11 +45,31 @@ def main() -> None:
     ap.add_argument("--method", default="sun")
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--from-time", type=float, default=None)
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
 
     scene = make_scene(args.size, args.method)
-    state, _ = run_steps(scene.config, scene.params, scene.state, 20)
+    if args.from_time is None:
+        state, _ = run_steps(scene.config, scene.params, scene.state, 20)
+    else:
+        run = jaxmps.simulate(scene, t_end=args.from_time, progress=False)
+        state = scene.state.replace(
+            position=jnp.asarray(run.positions[-1]),
+            velocity=jnp.asarray(run.velocities[-1]),
+            pressure=jnp.asarray(run.pressures[-1]),
+            time=jnp.asarray(run.times[-1], scene.state.time.dtype),
+            step=jnp.asarray(run.summary["steps"], scene.state.step.dtype),
+        )
+        caps = ("row_capacity", "max_neighbors", "ppe_neighbors", "near_neighbors")
+        scene = scene.__class__(
+            scene.name,
+            scene.config.replace(**{k: run.summary[k] for k in caps}),
+            scene.params,
+            state,
+            scene.kinds,
+            scene.meta,
+        )
     variants = [json.loads(v) for v in args.variants]
     chunks = []
     for v in variants:
@@ -70,11 +94,13 @@ def main() -> None:
                 min_ms=1e3 * float(times[:, k].min()),
                 ratio_to_first=float(np.median(times[:, k] / times[:, 0])),
                 cg=float(np.mean(np.asarray(diag.cg_iterations))),
+                searches=float(np.mean(np.asarray(diag.rebuilt))),
                 max_dx_l0=float(np.max(np.abs(np.asarray(final.position) - first)))
                 / scene.config.l0,
                 flags=int(np.bitwise_or.reduce(np.asarray(diag.flags))),
                 size=args.size,
                 method=args.method,
+                from_time=args.from_time,
             )
         )
     write_table("variant_ab" + (f"_{args.tag}" if args.tag else ""), rows)

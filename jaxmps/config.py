@@ -74,7 +74,8 @@ class Config:
             so a particle moving straight stays within skin/2 of where it was searched
             (1 + search_lead) times as long; 0 searches at x; below 1 (at 1 the fastest
             particle starts on the edge of its skin/2 ball). Late in the 7k sun dam break,
-            0.5: 0.55 -> 0.40 searches per step, the step 0.937x (paired, 20 rounds).
+            0.5: 0.53-0.55 -> 0.40-0.43 searches per step, the step 0.94-1.00x in three
+            paired runs (README "Performance", session 12).
         max_neighbors: K, columns of the neighbour table.
         ppe_neighbors: columns of the PPE matrix rows (None: K). The table holds the
             neighbours within (re + skin) l0; a PPE row couples only those within
