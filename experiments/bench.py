@@ -213,6 +213,24 @@ def make_scene(size: str, method: str, **overrides):
     return scenes.dam_break(l0=A / SIZES[size], method=method, **overrides)
 
 
+CAPACITY_KEYS = ("row_capacity", "max_neighbors", "ppe_neighbors", "near_neighbors")
+
+
+def developed(scene: scenes.Scene, t_end: float) -> tuple[scenes.Scene, jaxmps.Result]:
+    """The scene run through the host driver to t_end: (the scene with that run's final state
+    and the capacities it grew, the run's Result), to time a developed flow."""
+    run = jaxmps.simulate(scene, t_end=t_end, progress=False)
+    state = scene.state.replace(
+        position=jnp.asarray(run.positions[-1]),
+        velocity=jnp.asarray(run.velocities[-1]),
+        pressure=jnp.asarray(run.pressures[-1]),
+        time=jnp.asarray(run.times[-1], scene.state.time.dtype),
+        step=jnp.asarray(run.summary["steps"], scene.state.step.dtype),
+    )
+    config = scene.config.replace(**{k: run.summary[k] for k in CAPACITY_KEYS})
+    return scenes.Scene(scene.name, config, scene.params, state, scene.kinds, scene.meta), run
+
+
 def flags_of(diag) -> int:
     return int(np.bitwise_or.reduce(np.asarray(diag.flags)))
 

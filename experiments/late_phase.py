@@ -18,16 +18,12 @@ import json
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from _table import write_table
-from bench import make_scene
+from bench import developed, make_scene
 
-import jaxmps
 from jaxmps import neighbors
 from jaxmps.rollout import run_steps
-
-CAPACITY_KEYS = ("row_capacity", "max_neighbors", "ppe_neighbors", "near_neighbors")
 
 
 def median_time(f, *args, repeats: int) -> float:
@@ -51,7 +47,7 @@ def main() -> None:
 
     scene = make_scene(args.size, args.method, **json.loads(args.config))
     t0 = time.perf_counter()
-    result = jaxmps.simulate(scene, t_end=args.t_end, progress=False)
+    grown_scene, result = developed(scene, args.t_end)
     wall = time.perf_counter() - t0
     d = result.diagnostics
     times, searches, cg = (np.asarray(d[k]) for k in ("time", "rebuilt", "cg_iterations"))
@@ -63,14 +59,7 @@ def main() -> None:
         windows.append(
             dict(t_from=lo, t_to=hi, steps=int(m.sum()), searches_per_step=rate, cg=iterations)
         )
-    grown = scene.config.replace(**{k: result.summary[k] for k in CAPACITY_KEYS})
-    late = scene.state.replace(
-        position=jnp.asarray(result.positions[-1]),
-        velocity=jnp.asarray(result.velocities[-1]),
-        pressure=jnp.asarray(result.pressures[-1]),
-        time=jnp.asarray(result.times[-1], scene.state.time.dtype),
-        step=jnp.asarray(result.summary["steps"], scene.state.step.dtype),
-    )
+    grown, late = grown_scene.config, grown_scene.state
     early, _ = run_steps(grown, scene.params, scene.state, 20)
     row = dict(
         size=args.size,

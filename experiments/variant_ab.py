@@ -27,12 +27,10 @@ import json
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from _table import write_table
-from bench import make_scene
+from bench import developed, make_scene
 
-import jaxmps
 from jaxmps.rollout import run_steps
 
 step_module = importlib.import_module("jaxmps.step")  # the package exports the function `step`
@@ -53,23 +51,8 @@ def main() -> None:
     if args.from_time is None:
         state, _ = run_steps(scene.config, scene.params, scene.state, 20)
     else:
-        run = jaxmps.simulate(scene, t_end=args.from_time, progress=False)
-        state = scene.state.replace(
-            position=jnp.asarray(run.positions[-1]),
-            velocity=jnp.asarray(run.velocities[-1]),
-            pressure=jnp.asarray(run.pressures[-1]),
-            time=jnp.asarray(run.times[-1], scene.state.time.dtype),
-            step=jnp.asarray(run.summary["steps"], scene.state.step.dtype),
-        )
-        caps = ("row_capacity", "max_neighbors", "ppe_neighbors", "near_neighbors")
-        scene = scene.__class__(
-            scene.name,
-            scene.config.replace(**{k: run.summary[k] for k in caps}),
-            scene.params,
-            state,
-            scene.kinds,
-            scene.meta,
-        )
+        scene, _ = developed(scene, args.from_time)
+        state = scene.state
     variants = [json.loads(v) for v in args.variants]
     chunks = []
     for v in variants:
