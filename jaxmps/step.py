@@ -13,6 +13,8 @@
 
 A neighbour table built at positions x_t stays exact while no particle has moved more than
 skin/2 from x_t; whenever one has, the search runs again (`lax.cond`, so only when needed).
+x_t need not be where the particles are: a search looks ahead along the velocities
+(Config.search_lead), so that a particle moving straight crosses its skin/2 ball later.
 `rollout_steps` carries the table from step to step (a Verlet list: most steps of a slow flow
 search not at all); `step` alone searches at x^n. Only fluid particles move; wall and dummy
 particles stay where the scene put them.
