@@ -99,6 +99,7 @@ from _table import RESULTS, write_table
 import jaxmps
 import jaxmps.step
 from jaxmps import neighbors, pressure, scenes
+from jaxmps.config import CAPACITIES
 from jaxmps.rollout import grow_capacities, run_checkpointed, run_steps
 
 A = 0.146
@@ -213,9 +214,6 @@ def make_scene(size: str, method: str, **overrides):
     return scenes.dam_break(l0=A / SIZES[size], method=method, **overrides)
 
 
-CAPACITY_KEYS = ("row_capacity", "max_neighbors", "ppe_neighbors", "near_neighbors")
-
-
 def developed(scene: scenes.Scene, t_end: float) -> tuple[scenes.Scene, jaxmps.Result]:
     """The scene run through the host driver to t_end: (the scene with that run's final state
     and the capacities it grew, the run's Result), to time a developed flow."""
@@ -227,7 +225,7 @@ def developed(scene: scenes.Scene, t_end: float) -> tuple[scenes.Scene, jaxmps.R
         time=jnp.asarray(run.times[-1], scene.state.time.dtype),
         step=jnp.asarray(run.summary["steps"], scene.state.step.dtype),
     )
-    config = scene.config.replace(**{k: run.summary[k] for k in CAPACITY_KEYS})
+    config = scene.config.replace(**{k: run.summary[k] for k in CAPACITIES})
     return scenes.Scene(scene.name, config, scene.params, state, scene.kinds, scene.meta), run
 
 

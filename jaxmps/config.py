@@ -27,6 +27,7 @@ WALL = 1
 DUMMY = 2
 # capacities that are None (not used) unless a scene sets them
 OPTIONAL_CAPACITIES = ("ppe_neighbors", "near_neighbors")
+CAPACITIES = ("row_capacity", "max_neighbors", *OPTIONAL_CAPACITIES)  # what the driver grows
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", DUMMY: "dummy"}
 MULTIGRID_FROM = 3000  # active particles from which preconditioner="auto" picks multigrid
 

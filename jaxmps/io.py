@@ -32,7 +32,7 @@ import os
 import h5py
 import numpy as np
 
-from jaxmps.config import OPTIONAL_CAPACITIES
+from jaxmps.config import CAPACITIES
 
 FRAME_FIELDS = ("position", "velocity", "pressure")
 
@@ -151,11 +151,7 @@ class Writer:
             frames=frames,
             diagnostics={k: ds[...] for k, ds in f["diagnostics"].items()},
             probes={name: g["value"][...] for name, g in f.get("probes", {}).items()},
-            capacity={
-                k: int(f.attrs[k])
-                for k in ("row_capacity", "max_neighbors", *OPTIONAL_CAPACITIES)
-                if k in f.attrs
-            },
+            capacity={k: int(f.attrs[k]) for k in CAPACITIES if k in f.attrs},
             config=str(f.attrs["config"]),
             params=str(f.attrs["params"]),
             save_every=int(f.attrs["save_every"]),

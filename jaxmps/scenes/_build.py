@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps import boundary, neighbors, probes
-from jaxmps.config import DUMMY, FLUID, OPTIONAL_CAPACITIES, WALL, Config, StaticArray
+from jaxmps.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray
 from jaxmps.state import Params, State, make_params
 
 
@@ -135,8 +135,7 @@ def assemble_scene(
     config = size_capacities(config, position)
     # a capacity the caller gave (a scene keyword, `--set`, a case file) is kept: the sizing
     # only fills in the ones left out
-    given = ("row_capacity", "max_neighbors", *OPTIONAL_CAPACITIES)
-    config = config.replace(**{k: config_overrides[k] for k in given if k in config_overrides})
+    config = config.replace(**{k: config_overrides[k] for k in CAPACITIES if k in config_overrides})
     p = dict(params or {})
     nu = p.get("nu", 1.0e-6)
     check_motion(p.get("motion"))
