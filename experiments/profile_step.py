@@ -1,20 +1,24 @@
 """Where the compiled step spends its time, by source line (XLA:CPU profiler).
 
     python experiments/profile_step.py [--size 5k] [--method sun] [--steps 10] [--top 30]
-        [--config '{"mg_cell": 4.0}'] [--tag NAME]
+        [--config '{"mg_cell": 4.0}'] [--by line|scope] [--tag NAME]
 
 Compiles the benchmark's dam break (`bench.make_scene`) as one `run_steps` chunk, warms it up,
 runs it once under `jax.profiler.trace(create_perfetto_trace=True)`, and attributes every
 executed thunk (fusion, gather, scatter, ...) to the jaxmps source line it came from, through
 the stack-frame tables (FileNames / FileLocations / StackFrames, `stack_frame_id=`) of the
 optimised HLO. Prints and writes `results/profile_step_<size>_<method>[_TAG].{md,csv}`: ms per step
-per source line (innermost jaxmps frame and its caller), thunk count per step, share.
+per source line (innermost jaxmps frame and its caller; `--by scope`: per stage of the step,
+its `jax.named_scope`), thunk count per step, share.
 
 Read it as a ranking, not a measurement: the profiler adds a cost to each of the ~1,000 thunks
 of a step (5k sun: 59-63 ms per step attributed against 53-63 ms unprofiled on this machine),
 and a line's cost inside the step can differ from the same code timed alone. Session 4 found
 that acting on it can give nothing: on an experimental build it put ~23 ms per step in the
-multigrid build, rewriting those lines made the step no faster. Confirm any lead by timing the
+multigrid build, rewriting those lines made the step no faster. Session 13 found a case where
+it misleads outright: one variadic reduction in place of each YNNPACK row sum cut the
+profiled 7k step from 37.8 to 29.4 ms, while the step itself, paired, took 1.04x the wall
+time and 1.06x the CPU time. Confirm any lead by timing the
 step itself (bench.py --variants, or alternating builds).
 """
 
@@ -82,6 +86,20 @@ def source_lines(hlo: str) -> dict[str, str]:
     return names
 
 
+def scopes(hlo: str) -> dict[str, str]:
+    """Instruction name -> the innermost named scope of the step it lies in (jax.named_scope
+    in step.py: explicit, collision, star_pairs, source, neumann, assemble, solve,
+    correction, shifting, search, ...; "(unscoped)" for the rest)."""
+    names = {}
+    for line in hlo.splitlines():
+        m = re.match(r'\s*(?:ROOT )?%([\w.\-]+) = .*op_name="([^"]+)"', line)
+        if m:
+            parts = [p for p in m.group(2).split("/")[:-1] if re.fullmatch(r"[a-z_]+", p)]
+            known = [p for p in parts if p not in ("while", "body", "cond", "closed_call")]
+            names[m.group(1)] = known[-1] if known else "(unscoped)"
+    return names
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", default="5k")
@@ -90,6 +108,12 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=30)
     ap.add_argument("--config", default="{}", help="JSON dict of Config fields to replace")
     ap.add_argument("--tag", default="", help="suffix of the result files")
+    ap.add_argument(
+        "--by",
+        choices=("line", "scope"),
+        default="line",
+        help="attribute to source lines or to the step's named scopes",
+    )
     args = ap.parse_args()
 
     scene = make_scene(args.size, args.method)
@@ -105,7 +129,8 @@ def main() -> None:
         with gzip.open(path) as f:
             events = json.load(f)["traceEvents"]
 
-    where = source_lines(compiled.as_text())
+    hlo = compiled.as_text()
+    where = scopes(hlo) if args.by == "scope" else source_lines(hlo)
     total, count = collections.Counter(), collections.Counter()
     for e in events:  # while loops contain their body's thunks: count the thunks only
         name = e.get("name", "")

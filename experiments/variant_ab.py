@@ -4,15 +4,16 @@
         [--method sun] [--rounds 10] [--steps 20] [--from-time T] [--tag NAME]
 
 Each VARIANT is a JSON dict of Config fields that replace the scene's (`{}`: the scene as
-built). Runs `bench.make_scene(size, method)` for 20 steps (with `--from-time T`: through the
-host driver to t = T, with the capacities that run grew, to time a developed flow), compiles
-one `--steps`-step chunk per variant from that state, and times every variant once per
-round, in reverse order on every other round, so that the machine's drift (2x within
-minutes, README "Performance")
-enters each round's ratio to the first variant as little as possible. This resolves effects
-of a few per cent that separate processes (`step_ab.py`) cannot: in session 10 three
-alternating-process rounds of the same code read 0.65-1.31, the paired rounds here 0.85 ± 0.03
-for a change whose ratio was 0.854. The largest position difference from the first variant
+built); its keys that start with "xla_" are XLA compiler options instead
+(`'{"xla_cpu_experimental_ynn_fusion_type": ""}'`). Runs `bench.make_scene(size, method)`
+for 20 steps (with `--from-time T`: through the host driver to t = T, with the capacities
+that run grew, to time a developed flow), compiles one `--steps`-step chunk per variant from
+that state, and times every variant once per round, in reverse order on every other round,
+so that the machine's drift (2x within minutes, README "Performance") enters each round's
+ratio to the first variant as little as possible. This resolves effects of a few per cent
+that separate processes (`step_ab.py`) cannot: in session 10 three alternating-process
+rounds of the same code read 0.65-1.31, the paired rounds here 0.85 ± 0.03 for a change
+whose ratio was 0.854. The largest position difference from the first variant
 after the chunk (in l0) shows whether a variant changes the physics or only the rounding.
 
 Writes results/variant_ab[_TAG].{md,csv}: one row per variant with the median and minimum
@@ -56,9 +57,11 @@ def main() -> None:
     variants = [json.loads(v) for v in args.variants]
     chunks = []
     for v in variants:
-        config = scene.config.replace(**v)
+        # keys starting with "xla_" are XLA compiler options, the rest Config fields
+        options = {k: val for k, val in v.items() if k.startswith("xla_")}
+        config = scene.config.replace(**{k: val for k, val in v.items() if k not in options})
         chunk = jax.jit(lambda p, s, c=config: step_module.rollout_steps(c, p, s, args.steps))
-        chunks.append(chunk.lower(scene.params, state).compile())
+        chunks.append(chunk.lower(scene.params, state).compile(compiler_options=options or None))
     results = [jax.block_until_ready(c(scene.params, state)) for c in chunks]
     times = np.zeros((args.rounds, len(chunks)))
     for r in range(args.rounds):

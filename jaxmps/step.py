@@ -17,7 +17,9 @@ x_t need not be where the particles are: a search looks ahead along the velociti
 (Config.search_lead), so that a particle moving straight crosses its skin/2 ball later.
 `rollout_steps` carries the table from step to step (a Verlet list: most steps of a slow flow
 search not at all); `step` alone searches at x^n. Only fluid particles move; wall and dummy
-particles stay where the scene put them.
+particles stay where the scene put them. Each stage runs under a `jax.named_scope` (search,
+explicit, collision, star_pairs, source, neumann, assemble, solve, correction, shifting), so
+that a profile can be read by stage (experiments/profile_step.py --by scope).
 """
 
 from __future__ import annotations
@@ -107,7 +109,8 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Sea
     velocities u (stats accumulate)."""
 
     def again():
-        new = _search(config, x, u)
+        with jax.named_scope("search"):
+            new = _search(config, x, u)
         return new._replace(
             flags=new.flags | s.flags,
             max_count=jnp.maximum(new.max_count, s.max_count),
@@ -151,7 +154,8 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
-    search = _search(config, state.position, state.velocity)
+    with jax.named_scope("search"):
+        search = _search(config, state.position, state.velocity)
     new_state, _, diag = advance(config, params, state, search)
     return new_state, diag
 
@@ -169,16 +173,17 @@ def advance(
     search = _refresh(config, search, x0, u0)
 
     # 2. explicit viscosity + body force (the passes at re_density take the near table)
-    table_n = search.table  # exact at x^n (the refreshes below may search again at x*)
-    pairs_n = operators.pairs(config, x0, table_n)
-    lap_u = operators.laplacian(config, pairs_n, u0)[:nf]
-    if params.motion is None:
-        body = params.gravity
-    else:  # tank-frame fictitious forces (motion.py)
-        with jax.named_scope("motion"):
-            body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
-    u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
-    x_star = x0.at[:nf].add(dt * u_star[:nf])
+    with jax.named_scope("explicit"):
+        table_n = search.table  # exact at x^n (the refreshes below may search again at x*)
+        pairs_n = operators.pairs(config, x0, table_n)
+        lap_u = operators.laplacian(config, pairs_n, u0)[:nf]
+        if params.motion is None:
+            body = params.gravity
+        else:  # tank-frame fictitious forces (motion.py)
+            with jax.named_scope("motion"):
+                body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
+        u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
+        x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star, u_star)
 
     # 3. collision safeguard
@@ -188,22 +193,26 @@ def advance(
             x_star, u_star = collide(config, near_star, x_star, u_star, dt)
             # a violent collision may outrun the skin
             search = _refresh(config, search, x_star, u_star)
-    pairs_star = operators.pairs(config, x_star, search.table)
-    near_star = operators.pairs(config, x_star, search.table, near=True)
-    displacement = _max_shift(config, x_star, search.origin)
+    with jax.named_scope("star_pairs"):
+        pairs_star = operators.pairs(config, x_star, search.table)
+        near_star = operators.pairs(config, x_star, search.table, near=True)
+        displacement = _max_shift(config, x_star, search.origin)
 
-    # 4. number density and free surface
-    n_star = operators.number_density(near_star)
-    surface = n_star < config.surface_beta * config.n0
+        # 4. number density and free surface
+        n_star = operators.number_density(near_star)
+        surface = n_star < config.surface_beta * config.n0
 
     # 5. pressure
-    if config.source == "density":
-        source = pressure.density_source(config, params, n_star)
-    else:
-        near_n = operators.pairs(config, x0, table_n, near=True)
-        n_ref = operators.number_density(near_n) if config.density_reference == "start" else n_star
-        div_u = operators.divergence(config, near_n, u_star)
-        source = pressure.mixed_source(config, params, div_u, n_ref)
+    with jax.named_scope("source"):
+        if config.source == "density":
+            source = pressure.density_source(config, params, n_star)
+        else:
+            near_n = operators.pairs(config, x0, table_n, near=True)
+            n_ref = (
+                operators.number_density(near_n) if config.density_reference == "start" else n_star
+            )
+            div_u = operators.divergence(config, near_n, u_star)
+            source = pressure.mixed_source(config, params, div_u, n_ref)
     neumann = config.wall_condition == "neumann" and config.n_dummy > 0
     if neumann:
         with jax.named_scope("neumann"):
@@ -211,23 +220,26 @@ def advance(
             couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets)
     else:
         couplings = None
-    system = pressure.assemble(
-        config, params, pairs_star, surface, source, couplings, position=x_star
-    )
-    p_new, info = pressure.solve(config, system, state.pressure[:na])
-    if config.clip_negative_pressure:
-        p_new = jnp.maximum(p_new, 0.0)
-    p_all = boundary.full_pressure(config, p_new, offsets) if neumann else p_new
-    if config.clip_negative_pressure:
-        p_all = jnp.maximum(p_all, 0.0)
+    with jax.named_scope("assemble"):
+        system = pressure.assemble(
+            config, params, pairs_star, surface, source, couplings, position=x_star
+        )
+    with jax.named_scope("solve"):
+        p_new, info = pressure.solve(config, system, state.pressure[:na])
+        if config.clip_negative_pressure:
+            p_new = jnp.maximum(p_new, 0.0)
+        p_all = boundary.full_pressure(config, p_new, offsets) if neumann else p_new
+        if config.clip_negative_pressure:
+            p_all = jnp.maximum(p_all, 0.0)
 
     # 6. pressure correction
-    grad_p = operators.pressure_gradient(config, near_star, p_all)[:nf]
-    du = -dt / params.rho * grad_p
-    velocity = u_star.at[:nf].add(du)
-    position = x_star.at[:nf].add(dt * du)
-    speed = jnp.sqrt(jnp.sum(velocity[:nf] ** 2, axis=1))
-    u_max = jnp.max(speed)
+    with jax.named_scope("correction"):
+        grad_p = operators.pressure_gradient(config, near_star, p_all)[:nf]
+        du = -dt / params.rho * grad_p
+        velocity = u_star.at[:nf].add(du)
+        position = x_star.at[:nf].add(dt * du)
+        speed = jnp.sqrt(jnp.sum(velocity[:nf] ** 2, axis=1))
+        u_max = jnp.max(speed)
 
     # 7. particle shifting
     if config.shifting:
