@@ -1,20 +1,30 @@
 """A tank at rest (0.4 m x h = 0.2 m) for 2 s against p = rho g (h - y).
 
     python experiments/hydrostatic.py [--resolutions 10 20 40] [--gammas 0.2 1.0] [--t-end 2]
+        [--method classic] [--variants '{}' '{"shifting": false}' ...] [--tag NAME]
 
 Reports the time-averaged (second half) mean pressure error at the bottom fluid row, the RMS
 pressure noise over interior particles relative to rho g h, max |u| / sqrt(g h), particles that
-left the tank, and the run time. Writes experiments/results/hydrostatic.{md,csv}.
+left the tank, and the run time; `max_u_by_quarter`: max |u| / sqrt(g h) in each quarter of
+the run, where a slow disorder shows. Each of `--variants` (JSON dicts of scene options, e.g.
+'{"search_lead": 0}') runs every resolution and gamma (a variant's own "gamma" wins).
+`--method` is the preset: classic by default, the README's "Tank at rest — classic core" (the
+scene's own default is sun, which this script ran, with gamma overridden, from session 2 until
+session 13). Writes experiments/results/hydrostatic[_TAG].{md,csv}.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 
+import numpy as np
 from _table import write_table
 
 import jaxmps
 from jaxmps import scenes, validation
+from jaxmps.config import FLUID
 
 
 def main() -> None:
@@ -22,39 +32,59 @@ def main() -> None:
     ap.add_argument("--resolutions", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--gammas", type=float, nargs="+", default=[0.2, 1.0])
     ap.add_argument("--t-end", type=float, default=2.0)
+    ap.add_argument("--method", default="classic", choices=("classic", "sun"))
+    ap.add_argument("--variants", nargs="+", default=["{}"])
+    ap.add_argument("--tag", default="")
     args = ap.parse_args()
     depth, rows = 0.2, []
-    for gamma in args.gammas:
-        for n in args.resolutions:
-            s = scenes.hydrostatic(width=0.4, depth=depth, l0=depth / n, gamma=gamma)
-            try:
-                r = jaxmps.simulate(s, args.t_end, save_every=max(1, 5 * n // 10), progress=False)
-            except jaxmps.SimulationError as exc:
-                print(f"h/{n} gamma={gamma}: FAILED: {exc}")
-                rows.append(dict(l0=f"h/{n}", gamma=gamma, fluid=s.config.n_fluid, status="failed"))
-                continue
-            e = validation.hydrostatic_errors(r)
-            sm = r.summary
+    runs = [
+        (json.loads(v), g, n) for v in args.variants for g in args.gammas for n in args.resolutions
+    ]
+    for variant, gamma, n in runs:
+        options = {"gamma": gamma, **variant}
+        gamma = options["gamma"]
+        s = scenes.hydrostatic(width=0.4, depth=depth, l0=depth / n, method=args.method, **options)
+        try:
+            r = jaxmps.simulate(s, args.t_end, save_every=max(1, 5 * n // 10), progress=False)
+        except jaxmps.SimulationError as exc:
+            print(f"h/{n} gamma={gamma} {variant}: FAILED: {exc}")
             rows.append(
                 dict(
+                    variant=json.dumps(variant),
                     l0=f"h/{n}",
                     gamma=gamma,
                     fluid=s.config.n_fluid,
-                    particles=s.config.n_total,
-                    steps=sm["steps"],
-                    bottom_p_error=e["bottom_pressure_error"],
-                    noise_rms_rhogh=e["interior_noise"],
-                    max_u_over_sqrt_gh=e["max_speed"],
-                    escaped=e["escaped"],
-                    surface_rise_l0=e["surface_rise"],
-                    run_s=sm["run_time_s"],
-                    ms_per_step=1e3 * sm["time_per_step_s"],
-                    cg_iter_mean=sm["mean_cg_iterations"],
-                    status="ok",
+                    status="failed: " + str(exc).split(". To fix")[0],
                 )
             )
-            print(rows[-1], flush=True)
-    write_table("hydrostatic", rows)
+            continue
+        e = validation.hydrostatic_errors(r)
+        sm = r.summary
+        fluid = r.kinds == FLUID
+        speed = np.linalg.norm(r.velocities[:, fluid], axis=-1).max(axis=1)
+        quarters = np.array_split(speed / math.sqrt(9.81 * depth), 4)
+        rows.append(
+            dict(
+                variant=json.dumps(variant),
+                l0=f"h/{n}",
+                gamma=gamma,
+                fluid=s.config.n_fluid,
+                particles=s.config.n_total,
+                steps=sm["steps"],
+                bottom_p_error=e["bottom_pressure_error"],
+                noise_rms_rhogh=e["interior_noise"],
+                max_u_over_sqrt_gh=e["max_speed"],
+                max_u_by_quarter=" / ".join(f"{q.max():.2f}" for q in quarters),
+                escaped=e["escaped"],
+                surface_rise_l0=e["surface_rise"],
+                run_s=sm["run_time_s"],
+                ms_per_step=1e3 * sm["time_per_step_s"],
+                cg_iter_mean=sm["mean_cg_iterations"],
+                status="ok",
+            )
+        )
+        print(rows[-1], flush=True)
+    write_table("hydrostatic" + (f"_{args.tag}" if args.tag else ""), rows)
 
 
 if __name__ == "__main__":
