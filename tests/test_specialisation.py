@@ -14,13 +14,15 @@ OPTIONAL = {"motion", "probes", "shifting", "neumann"}
 
 
 def compiled_scopes(scene) -> set[str]:
-    """Named scopes (jax.named_scope in step.py / boundary.py) present in the lowered step."""
+    """Named scopes (jax.named_scope in step.py / boundary.py) present in the lowered step, at
+    any depth (the step's stages are scopes too: "explicit/motion/...")."""
     text = (
         jax.jit(step, static_argnums=0)
         .lower(scene.config, scene.params, scene.state)
         .as_text(debug_info=True)
     )
-    return set(re.findall(r"step\)/([a-z_]+)/", text))
+    paths = re.findall(r"step\)/((?:[a-z_]+/)+)", text)
+    return {scope for path in paths for scope in path.split("/") if scope}
 
 
 def test_fixed_classic_tank_compiles_no_optional_physics():
