@@ -44,19 +44,12 @@ def main() -> None:
         options = {"gamma": gamma, **variant}
         gamma = options["gamma"]
         s = scenes.hydrostatic(width=0.4, depth=depth, l0=depth / n, method=args.method, **options)
+        row = dict(variant=json.dumps(variant), l0=f"h/{n}", gamma=gamma, fluid=s.config.n_fluid)
         try:
             r = jaxmps.simulate(s, args.t_end, save_every=max(1, 5 * n // 10), progress=False)
         except jaxmps.SimulationError as exc:
             print(f"h/{n} gamma={gamma} {variant}: FAILED: {exc}")
-            rows.append(
-                dict(
-                    variant=json.dumps(variant),
-                    l0=f"h/{n}",
-                    gamma=gamma,
-                    fluid=s.config.n_fluid,
-                    status="failed: " + str(exc).split(". To fix")[0],
-                )
-            )
+            rows.append({**row, "status": "failed: " + str(exc).split(". To fix")[0]})
             continue
         e = validation.hydrostatic_errors(r)
         sm = r.summary
@@ -65,10 +58,7 @@ def main() -> None:
         quarters = np.array_split(speed / math.sqrt(9.81 * depth), 4)
         rows.append(
             dict(
-                variant=json.dumps(variant),
-                l0=f"h/{n}",
-                gamma=gamma,
-                fluid=s.config.n_fluid,
+                **row,
                 particles=s.config.n_total,
                 steps=sm["steps"],
                 bottom_p_error=e["bottom_pressure_error"],
