@@ -97,8 +97,9 @@ def _search(config: Config, x: jnp.ndarray, u: jnp.ndarray | None = None) -> _Se
     """A new table, searched at x or, given the velocities u, ahead of x along them
     (Config.search_lead): exact while every particle stays within skin/2 of where it was
     searched, so a particle moving straight keeps it (1 + search_lead) times as long."""
-    origin = x if u is None or config.search_lead == 0 else _ahead(config, x, u)
-    table, stats = neighbors.build(config, origin, actual=x)
+    with jax.named_scope("search"):
+        origin = x if u is None or config.search_lead == 0 else _ahead(config, x, u)
+        table, stats = neighbors.build(config, origin, actual=x)
     return _Search(
         table, origin, stats.flags, stats.max_count, stats.max_row, stats.max_near, jnp.asarray(1)
     )
@@ -109,8 +110,7 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Sea
     velocities u (stats accumulate)."""
 
     def again():
-        with jax.named_scope("search"):
-            new = _search(config, x, u)
+        new = _search(config, x, u)
         return new._replace(
             flags=new.flags | s.flags,
             max_count=jnp.maximum(new.max_count, s.max_count),
@@ -154,8 +154,7 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
-    with jax.named_scope("search"):
-        search = _search(config, state.position, state.velocity)
+    search = _search(config, state.position, state.velocity)
     new_state, _, diag = advance(config, params, state, search)
     return new_state, diag
 
