@@ -19,7 +19,7 @@ from jaxmps.neighbors import (
     describe_errors,
 )
 from jaxmps.state import Params, State
-from jaxmps.step import Diagnostics, rollout_steps
+from jaxmps.step import Diagnostics, first_guess, rollout_steps, scan_steps
 
 # overflow bit -> (the Diagnostics field with the need seen, the Config capacity it sizes)
 CAPACITIES = (
@@ -71,15 +71,18 @@ def run_checkpointed(
         raise ValueError(f"n_steps = {n_steps} is not a multiple of checkpoint = {chunk}")
 
     @jax.checkpoint
-    def inner(s):
-        return rollout_steps(config, params, s, chunk)
+    def inner(carry):
+        s, guess, diags = scan_steps(config, params, *carry, chunk)
+        return (s, guess), diags
 
-    def outer(s, _):
+    def outer(carry, _):
         if truncate:
-            s = jax.tree_util.tree_map(jax.lax.stop_gradient, s)
-        return inner(s)
+            carry = jax.tree_util.tree_map(jax.lax.stop_gradient, carry)
+        return inner(carry)
 
-    final, diags = jax.lax.scan(outer, state, None, length=n_steps // chunk)
+    # the PPE guess is handed from chunk to chunk: the same states as the plain rollout
+    first = (state, first_guess(config, state))
+    (final, _), diags = jax.lax.scan(outer, first, None, length=n_steps // chunk)
     return final, jax.tree_util.tree_map(lambda a: a.reshape(n_steps, *a.shape[2:]), diags)
 
 

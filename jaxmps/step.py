@@ -7,7 +7,7 @@
        the table is refreshed again if the collision moved a particle past the skin
     4. number density n* at x*; free surface where n* < beta n0
     5. PPE  A p^{n+1} = b  (pressure.py): density source (Koshizuka & Oka 1996) or mixed
-       source (Sun et al.); p clipped at 0 (switch)
+       source (Sun et al.), started from the last two solutions; p clipped at 0 (switch)
     6. correction:       u' = -dt/rho <grad p^{n+1}>*,  u^{n+1} = u* + u',  x^{n+1} = x* + dt u'
     7. particle shifting (switch, shifting.py)
 
@@ -60,6 +60,37 @@ class Diagnostics(NamedTuple):
     max_displacement: jnp.ndarray  # max |x* - x_table| / l0 after the collision step
     flags: jnp.ndarray
     probes: jnp.ndarray  # (P,) values of config.probes after the step
+
+
+class _Guess(NamedTuple):
+    """The unclipped PPE solutions of the last two steps (active rows) and how many of them
+    are solutions (0 at the start of a rollout, where only the state's pressure is known):
+    the next solve starts from their linear extrapolation in time (`_start`)."""
+
+    last: jnp.ndarray
+    previous: jnp.ndarray
+    solved: jnp.ndarray
+
+
+def first_guess(config: Config, state: State) -> _Guess:
+    """Before any solve only the state's pressure is known (clipped at 0 for classic MPS)."""
+    p = jax.lax.stop_gradient(state.pressure[: config.n_active])
+    return _Guess(p, p, jnp.asarray(0, jnp.int32))
+
+
+def _start(guess: _Guess) -> jnp.ndarray:
+    """p_0 = 2 p^n - p^(n-1) once two solutions are known, else the last one.
+
+    The clipped pressure of the state is a poor start: measured on the dam break's steps
+    21-28 (5k classic, 7k sun), ||b - A p_0|| / ||b|| is 0.94-0.97 from it, 0.06-0.12 from
+    the unclipped p^n and 0.02-0.05 from the extrapolation, and CG needs 18-20 / 17 / 15-17
+    iterations (a quadratic extrapolation: 14-15)."""
+    return jnp.where(guess.solved >= 2, 2.0 * guess.last - guess.previous, guess.last)
+
+
+def _remember(guess: _Guess, p: jnp.ndarray) -> _Guess:
+    """The guess after a solve that gave p (not differentiated: only the start of CG)."""
+    return _Guess(jax.lax.stop_gradient(p), guess.last, jnp.minimum(guess.solved + 1, 2))
 
 
 class _Search(NamedTuple):
@@ -156,16 +187,17 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
     search = _search(config, state.position, state.velocity)
-    new_state, _, diag = advance(config, params, state, search)
+    new_state, _, _, diag = advance(config, params, state, search, first_guess(config, state))
     return new_state, diag
 
 
 def advance(
-    config: Config, params: Params, state: State, search: _Search
-) -> tuple[State, _Search, Diagnostics]:
+    config: Config, params: Params, state: State, search: _Search, guess: _Guess
+) -> tuple[State, _Search, _Guess, Diagnostics]:
     """`step` with the neighbour table of an earlier step (searched again if no longer exact
-    at x^n): (config, params, state, table) -> (state, table, diagnostics)."""
-    nf, na = config.n_fluid, config.n_active
+    at x^n) and the PPE solutions of the last two steps: (config, params, state, table,
+    guess) -> (state, table, guess, diagnostics)."""
+    nf = config.n_fluid
     dt = params.dt
     x0, u0 = state.position, state.velocity
 
@@ -225,7 +257,8 @@ def advance(
             config, params, pairs_star, surface, source, couplings, position=x_star
         )
     with jax.named_scope("solve"):
-        p_new, info = pressure.solve(config, system, state.pressure[:na])
+        p_new, info = pressure.solve(config, system, _start(guess))
+        guess = _remember(guess, p_new)
         if config.clip_negative_pressure:
             p_new = jnp.maximum(p_new, 0.0)
         p_all = boundary.full_pressure(config, p_new, offsets) if neumann else p_new
@@ -286,21 +319,31 @@ def advance(
         flags=flags,
         probes=_measure_probes(config, new_state),
     )
-    return new_state, search, diag
+    return new_state, search, guess, diag
 
 
-def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
-    """lax.scan of the step over n_steps: (final state, stacked Diagnostics).
+def scan_steps(
+    config: Config, params: Params, state: State, guess: _Guess, n_steps: int
+) -> tuple[State, _Guess, Diagnostics]:
+    """lax.scan of the step over n_steps from `guess` (the last PPE solutions, `first_guess`
+    at the start of a run): (final state, guess after it, stacked Diagnostics).
 
     The neighbour table is searched at the start and carried through the scan, searched again
-    only in the steps where some particle has moved more than skin/2 from where it was built.
+    only in the steps where some particle has moved more than skin/2 from where it was built;
+    so are the last two PPE solutions, from which each solve starts (`_start`). Chunks of a
+    run that hand the guess on give the same states as one scan over all their steps.
     """
 
     def body(carry, _):
-        new_state, search, diag = advance(config, params, *carry)
-        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt))), diag
+        new_state, search, guess, diag = advance(config, params, *carry)
+        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt)), guess), diag
 
-    (final, _), diags = jax.lax.scan(
-        body, (state, _search(config, state.position, state.velocity)), None, length=n_steps
-    )
+    first = (state, _search(config, state.position, state.velocity), guess)
+    (final, _, guess), diags = jax.lax.scan(body, first, None, length=n_steps)
+    return final, guess, diags
+
+
+def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
+    """lax.scan of the step over n_steps from `state`: (final state, stacked Diagnostics)."""
+    final, _, diags = scan_steps(config, params, state, first_guess(config, state), n_steps)
     return final, diags
