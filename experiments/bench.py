@@ -168,9 +168,9 @@ def capture_system(config, params, state, with_position: bool = False):
     original, original_assemble = pressure.solve, pressure.assemble
     captured = {}
 
-    def spy(config_, system, x0):
+    def spy(config_, system, x0, built=None):
         captured["args"] = (system, x0)
-        return original(config_, system, x0)
+        return original(config_, system, x0, built)
 
     def spy_assemble(config_, params_, p, dirichlet, source, neumann=None, position=None):
         captured["position"] = None if position is None else position[: config_.n_active]

@@ -127,6 +127,13 @@ class Config:
             CG iterations per step of the sun dam break at 1e-8 over 30 steps (session 8,
             experiments/cg_iterations.py), alpha = 1 / 1.6: 1k 20.8 / 18.1, 5k 28.3 / 20.8,
             20k 36.2 / 24.0, 80k 41.8 / 26.1; alpha = 1.3 and 1.9 gave 22.5 and 22.1 at 5k.
+        mg_reuse: in a rollout, the most steps one multigrid preconditioner serves (1: built
+            every step). It is built again sooner whenever the free surface, i.e. the set of
+            PPE unknowns, changes: any SPD preconditioner leaves CG's solution unchanged, but
+            one whose Dirichlet rows are not the system's mismatches their diagonals by ~1e8
+            (110-280 CG iterations a step late in the 5k dam break, against 20). With the
+            surface unchanged, as in the early dam break, a 1-10-step-old one took the same
+            iterations as a fresh one (18-19 at 5k classic).
         courant_limit: C in u_max dt / l0 <= C, checked before the run and monitored.
         source: PPE source term. "density": gamma rho/dt^2 (n* - n0)/n0 (Koshizuka & Oka);
             "mixed": rho/dt div(u*) - gamma rho/dt^2 (n_ref - n0)/n0 from the discrete
@@ -176,6 +183,7 @@ class Config:
     mg_omega: float = 0.9
     mg_sweeps: int = 1
     mg_overcorrection: float = 1.6
+    mg_reuse: int = 10
     courant_limit: float = 0.2
     source: str = "density"
     density_reference: str = "start"
@@ -228,6 +236,8 @@ class Config:
             )
         if not self.mg_cell >= 1:
             problems.append(f"mg_cell must be >= 1 (units of l0), got {self.mg_cell}")
+        if self.mg_reuse < 1:
+            problems.append(f"mg_reuse must be >= 1 (steps), got {self.mg_reuse}")
         if not 0 < self.mg_omega <= 1 or self.mg_sweeps < 1 or self.mg_coarsest < 1:
             problems.append("mg_omega must lie in (0, 1], mg_sweeps and mg_coarsest be >= 1")
         if not self.mg_overcorrection > 0:

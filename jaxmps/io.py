@@ -10,7 +10,8 @@ Layout:
     /diagnostics/<name>        (S,)          one entry per step (time, u_max, courant,
                                              cg_iterations, cg_residual, n_surface, density_max,
                                              max_neighbors, max_row, ppe_neighbors,
-                                             near_neighbors, rebuilt, max_displacement, flags)
+                                             near_neighbors, rebuilt, preconditioner_built,
+                                             max_displacement, flags)
     /probes/<name>/time, value (S,)          every step: s, and Pa (pressure) or m (level)
     root attributes: scene, config (JSON), params (JSON), meta (JSON), jaxmps_version,
                      status ("running", "complete", "interrupted" or the error message),

@@ -196,19 +196,60 @@ def pcg(
     return x, SolveInfo(k, residual)
 
 
-def preconditioner(config: Config, system: PPE) -> Callable:
-    """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.multigrid), both
-    fixed symmetric positive definite operators built from the (non-differentiated) system."""
-    inv_diag = 1.0 / system.diagonal
+class Preconditioner(NamedTuple):
+    """The multigrid preconditioner: the system it was built from (its couplings and diagonal
+    smooth on the particle level) and its hierarchy (jaxmps.multigrid). It is a fixed
+    symmetric positive definite operator whichever step's system built it, so a rollout may
+    reuse it while the unknowns stay the same (Config.mg_reuse, step.py); CG converges to
+    the current system's solution either way, only the iteration count depends on it."""
+
+    system: PPE
+    hierarchy: multigrid.Hierarchy
+
+
+def build_preconditioner(config: Config, system: PPE) -> Preconditioner:
+    """The multigrid preconditioner of `system` (not differentiated)."""
+    system = jax.lax.stop_gradient(system)
+    return Preconditioner(system, multigrid.build(config, system))
+
+
+def empty_preconditioner(config: Config, dtype) -> Preconditioner:
+    """Zeros of the shapes `build_preconditioner` returns for this config: a placeholder
+    for a rollout's carry before its first build."""
+    na, k = config.n_active, config.ppe_columns
+    array = jax.ShapeDtypeStruct
+    system = PPE(
+        index=array((k, na), jnp.int32),
+        weight=array((k, na), dtype),
+        dirichlet=array((na,), jnp.bool_),
+        diagonal=array((na,), dtype),
+        rhs=array((na,), dtype),
+        cell=array((na, 2), jnp.int32),
+        needed=array((), jnp.int32),
+    )
+    shapes = jax.eval_shape(functools.partial(build_preconditioner, config), system)
+    return jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+
+
+def preconditioner(config: Config, system: PPE, built: Preconditioner | None = None) -> Callable:
+    """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.multigrid) of
+    `built` (by default built from `system`), both fixed symmetric positive definite
+    operators built from a non-differentiated system."""
     if not config.multigrid:
+        inv_diag = 1.0 / system.diagonal
         return lambda r: inv_diag * r
-    hierarchy = multigrid.build(config, system)
-    matvec = functools.partial(apply, system)
-    return lambda r: multigrid.precondition(config, hierarchy, matvec, system.diagonal, r)
+    built = build_preconditioner(config, system) if built is None else built
+    matvec = functools.partial(apply, built.system)
+    return lambda r: multigrid.precondition(
+        config, built.hierarchy, matvec, built.system.diagonal, r
+    )
 
 
-def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, SolveInfo]:
+def solve(
+    config: Config, system: PPE, x0: jnp.ndarray, built: Preconditioner | None = None
+) -> tuple[jnp.ndarray, SolveInfo]:
     """p = A^-1 b by PCG warm-started from x0, differentiable through the implicit adjoint.
+    `built`: the multigrid preconditioner to use (by default built from `system`).
 
     `lax.custom_linear_solve(symmetric=True)` differentiates by solving A^T lambda = g = A lambda
     with the same PCG (from lambda = 0: the previous pressure is no guess for the adjoint),
@@ -216,7 +257,7 @@ def solve(config: Config, system: PPE, x0: jnp.ndarray) -> tuple[jnp.ndarray, So
     """
     tol = config.tolerance
     x0 = jax.lax.stop_gradient(jnp.where(system.dirichlet, 0.0, x0))
-    precondition = preconditioner(config, jax.lax.stop_gradient(system))
+    precondition = preconditioner(config, jax.lax.stop_gradient(system), built)
 
     def run(matvec, b):
         return pcg(matvec, b, x0, precondition, tol, config.cg_maxiter)

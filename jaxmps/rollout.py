@@ -19,7 +19,7 @@ from jaxmps.neighbors import (
     describe_errors,
 )
 from jaxmps.state import Params, State
-from jaxmps.step import Diagnostics, first_guess, rollout_steps, scan_steps
+from jaxmps.step import Diagnostics, first_solver, rollout_steps, scan_steps
 
 # overflow bit -> (the Diagnostics field with the need seen, the Config capacity it sizes)
 CAPACITIES = (
@@ -72,16 +72,17 @@ def run_checkpointed(
 
     @jax.checkpoint
     def inner(carry):
-        s, guess, diags = scan_steps(config, params, *carry, chunk)
-        return (s, guess), diags
+        s, solver, diags = scan_steps(config, params, *carry, chunk)
+        return (s, solver), diags
 
     def outer(carry, _):
         if truncate:
             carry = jax.tree_util.tree_map(jax.lax.stop_gradient, carry)
         return inner(carry)
 
-    # the PPE guess is handed from chunk to chunk: the same states as the plain rollout
-    first = (state, first_guess(config, state))
+    # what the PPE solves leave (their start, the preconditioner) is handed from chunk to
+    # chunk: the same states as the plain rollout
+    first = (state, first_solver(config, state))
     (final, _), diags = jax.lax.scan(outer, first, None, length=n_steps // chunk)
     return final, jax.tree_util.tree_map(lambda a: a.reshape(n_steps, *a.shape[2:]), diags)
 

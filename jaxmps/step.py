@@ -57,40 +57,74 @@ class Diagnostics(NamedTuple):
     ppe_neighbors: jnp.ndarray  # the most couplings of one PPE row (Config.ppe_neighbors)
     near_neighbors: jnp.ndarray  # the most neighbours of one near-table row (near_neighbors)
     rebuilt: jnp.ndarray  # neighbour searches in the step (0: the last table was still exact)
+    preconditioner_built: jnp.ndarray  # 1: the step built its multigrid preconditioner, 0: it
+    # reused an earlier step's (Config.mg_reuse) or used Jacobi
     max_displacement: jnp.ndarray  # max |x* - x_table| / l0 after the collision step
     flags: jnp.ndarray
     probes: jnp.ndarray  # (P,) values of config.probes after the step
 
 
-class _Guess(NamedTuple):
-    """The unclipped PPE solutions of the last two steps (active rows) and how many of them
-    are solutions (0 at the start of a rollout, where only the state's pressure is known):
-    the next solve starts from their linear extrapolation in time (`_start`)."""
+class _Solver(NamedTuple):
+    """What a step's PPE solve leaves for the next one: the unclipped solutions of the last
+    two steps (active rows) and how many of them are solutions (0 at the start of a rollout,
+    where only the state's pressure is known), from which the next solve starts (`_start`);
+    with multigrid, the preconditioner and the solves it has served (`_preconditioner`)."""
 
     last: jnp.ndarray
     previous: jnp.ndarray
     solved: jnp.ndarray
+    built: pressure.Preconditioner | None
+    age: jnp.ndarray
 
 
-def first_guess(config: Config, state: State) -> _Guess:
-    """Before any solve only the state's pressure is known (clipped at 0 for classic MPS)."""
+def first_solver(config: Config, state: State) -> _Solver:
+    """Before any solve only the state's pressure is known (clipped at 0 for classic MPS),
+    and no preconditioner (a placeholder, built at the first solve)."""
     p = jax.lax.stop_gradient(state.pressure[: config.n_active])
-    return _Guess(p, p, jnp.asarray(0, jnp.int32))
+    built = pressure.empty_preconditioner(config, p.dtype) if config.multigrid else None
+    return _Solver(p, p, jnp.asarray(0, jnp.int32), built, jnp.asarray(config.mg_reuse, jnp.int32))
 
 
-def _start(guess: _Guess) -> jnp.ndarray:
+def _start(solver: _Solver) -> jnp.ndarray:
     """p_0 = 2 p^n - p^(n-1) once two solutions are known, else the last one.
 
     The clipped pressure of the state is a poor start: measured on the dam break's steps
     21-28 (5k classic, 7k sun), ||b - A p_0|| / ||b|| is 0.94-0.97 from it, 0.06-0.12 from
     the unclipped p^n and 0.02-0.05 from the extrapolation, and CG needs 18-20 / 17 / 15-17
-    iterations (a quadratic extrapolation: 14-15)."""
-    return jnp.where(guess.solved >= 2, 2.0 * guess.last - guess.previous, guess.last)
+    iterations (a quadratic extrapolation: 14-15). Late in the flow (5k sun, t = 0.26 s)
+    the pressure changes more from step to step than the extrapolation can follow:
+    0.5-0.9 from each start, 20 iterations."""
+    return jnp.where(solver.solved >= 2, 2.0 * solver.last - solver.previous, solver.last)
 
 
-def _remember(guess: _Guess, p: jnp.ndarray) -> _Guess:
-    """The guess after a solve that gave p (not differentiated: only the start of CG)."""
-    return _Guess(jax.lax.stop_gradient(p), guess.last, jnp.minimum(guess.solved + 1, 2))
+def _remember(solver: _Solver, p: jnp.ndarray) -> _Solver:
+    """The solver after a solve that gave p (not differentiated: only the start of CG)."""
+    return solver._replace(
+        last=jax.lax.stop_gradient(p),
+        previous=solver.last,
+        solved=jnp.minimum(solver.solved + 1, 2),
+    )
+
+
+def _preconditioner(
+    config: Config, system: pressure.PPE, solver: _Solver
+) -> tuple[pressure.Preconditioner | None, _Solver]:
+    """The multigrid preconditioner for `system`: the carried one while it has served fewer
+    than Config.mg_reuse solves and its system has the same Dirichlet (free-surface) rows,
+    else one built from `system` (`lax.cond`: built only when needed). None with Jacobi."""
+    if not config.multigrid:
+        return None, solver
+    system = jax.lax.stop_gradient(system)
+    if config.mg_reuse == 1:
+        return pressure.build_preconditioner(config, system), solver
+    fresh = (solver.age >= config.mg_reuse) | jnp.any(
+        system.dirichlet != solver.built.system.dirichlet
+    )
+    built = jax.lax.cond(
+        fresh, lambda: pressure.build_preconditioner(config, system), lambda: solver.built
+    )
+    age = jnp.where(fresh, 1, solver.age + 1).astype(jnp.int32)
+    return built, solver._replace(built=built, age=age)
 
 
 class _Search(NamedTuple):
@@ -187,16 +221,16 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
     search = _search(config, state.position, state.velocity)
-    new_state, _, _, diag = advance(config, params, state, search, first_guess(config, state))
+    new_state, _, _, diag = advance(config, params, state, search, first_solver(config, state))
     return new_state, diag
 
 
 def advance(
-    config: Config, params: Params, state: State, search: _Search, guess: _Guess
-) -> tuple[State, _Search, _Guess, Diagnostics]:
+    config: Config, params: Params, state: State, search: _Search, solver: _Solver
+) -> tuple[State, _Search, _Solver, Diagnostics]:
     """`step` with the neighbour table of an earlier step (searched again if no longer exact
-    at x^n) and the PPE solutions of the last two steps: (config, params, state, table,
-    guess) -> (state, table, guess, diagnostics)."""
+    at x^n) and what the earlier steps' solves left (`_Solver`): (config, params, state,
+    table, solver) -> (state, table, solver, diagnostics)."""
     nf = config.n_fluid
     dt = params.dt
     x0, u0 = state.position, state.velocity
@@ -257,8 +291,9 @@ def advance(
             config, params, pairs_star, surface, source, couplings, position=x_star
         )
     with jax.named_scope("solve"):
-        p_new, info = pressure.solve(config, system, _start(guess))
-        guess = _remember(guess, p_new)
+        built, solver = _preconditioner(config, system, solver)
+        p_new, info = pressure.solve(config, system, _start(solver), built)
+        solver = _remember(solver, p_new)
         if config.clip_negative_pressure:
             p_new = jnp.maximum(p_new, 0.0)
         p_all = boundary.full_pressure(config, p_new, offsets) if neumann else p_new
@@ -315,35 +350,39 @@ def advance(
         ppe_neighbors=system.needed,
         near_neighbors=search.max_near,
         rebuilt=search.rebuilt.astype(jnp.int32),
+        preconditioner_built=jnp.asarray(
+            (solver.age == 1) | (config.mg_reuse == 1) if config.multigrid else False, jnp.int32
+        ),
         max_displacement=displacement,
         flags=flags,
         probes=_measure_probes(config, new_state),
     )
-    return new_state, search, guess, diag
+    return new_state, search, solver, diag
 
 
 def scan_steps(
-    config: Config, params: Params, state: State, guess: _Guess, n_steps: int
-) -> tuple[State, _Guess, Diagnostics]:
-    """lax.scan of the step over n_steps from `guess` (the last PPE solutions, `first_guess`
-    at the start of a run): (final state, guess after it, stacked Diagnostics).
+    config: Config, params: Params, state: State, solver: _Solver, n_steps: int
+) -> tuple[State, _Solver, Diagnostics]:
+    """lax.scan of the step over n_steps from `solver` (what the earlier solves left,
+    `first_solver` at the start of a run): (final state, solver after it, stacked Diagnostics).
 
     The neighbour table is searched at the start and carried through the scan, searched again
     only in the steps where some particle has moved more than skin/2 from where it was built;
-    so are the last two PPE solutions, from which each solve starts (`_start`). Chunks of a
-    run that hand the guess on give the same states as one scan over all their steps.
+    so are the last two PPE solutions, from which each solve starts (`_start`), and the
+    multigrid preconditioner (`_preconditioner`). Chunks of a run that hand the solver on
+    give the same states as one scan over all their steps.
     """
 
     def body(carry, _):
-        new_state, search, guess, diag = advance(config, params, *carry)
-        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt)), guess), diag
+        new_state, search, solver, diag = advance(config, params, *carry)
+        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt)), solver), diag
 
-    first = (state, _search(config, state.position, state.velocity), guess)
-    (final, _, guess), diags = jax.lax.scan(body, first, None, length=n_steps)
-    return final, guess, diags
+    first = (state, _search(config, state.position, state.velocity), solver)
+    (final, _, solver), diags = jax.lax.scan(body, first, None, length=n_steps)
+    return final, solver, diags
 
 
 def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
     """lax.scan of the step over n_steps from `state`: (final state, stacked Diagnostics)."""
-    final, _, diags = scan_steps(config, params, state, first_guess(config, state), n_steps)
+    final, _, diags = scan_steps(config, params, state, first_solver(config, state), n_steps)
     return final, diags

@@ -127,3 +127,57 @@ def test_overcorrection_keeps_the_solution_and_cuts_iterations():
     )
     with pytest.raises(ValueError, match="mg_overcorrection"):
         c.replace(mg_overcorrection=0.0)
+
+
+def test_an_earlier_systems_preconditioner_solves_the_new_system(classic):
+    """A preconditioner built from another system (here: the couplings 10 % weaker, the same
+    unknowns) is still a fixed SPD operator: CG reaches the new system's solution."""
+    c, sysm, _ = classic
+    earlier = pressure.build_preconditioner(c, sysm._replace(weight=0.9 * sysm.weight))
+    zero = jnp.zeros_like(sysm.rhs)
+    p_fresh, _ = pressure.solve(c, sysm, zero)
+    p_reused, info = pressure.solve(c, sysm, zero, earlier)
+    assert float(info.residual) <= c.tolerance
+    scale = float(jnp.max(jnp.abs(p_fresh)))
+    np.testing.assert_allclose(p_reused, p_fresh, atol=1e-6 * scale)
+    np.testing.assert_allclose(pressure.apply(sysm, p_reused), sysm.rhs, atol=1e-6 * scale)
+
+
+def test_preconditioner_is_rebuilt_when_the_surface_changes_or_it_is_old(classic):
+    """The step keeps the carried preconditioner only while it has served fewer
+    than mg_reuse solves and its Dirichlet rows are the system's."""
+    from jaxmps.state import State
+    from jaxmps.step import _preconditioner, first_solver
+
+    c, sysm, _ = classic
+    c = c.replace(mg_reuse=3)
+    solver = first_solver(c, State(None, None, jnp.zeros(c.n_total), None, None))
+    built, solver = _preconditioner(c, sysm, solver)  # the first solve builds
+    assert int(solver.age) == 1 and np.array_equal(built.system.weight, sysm.weight)
+    moved = sysm._replace(weight=0.9 * sysm.weight)
+    built, solver = _preconditioner(c, moved, solver)  # same surface: kept
+    assert int(solver.age) == 2 and np.array_equal(built.system.weight, sysm.weight)
+    free = int(np.flatnonzero(~np.asarray(sysm.dirichlet))[0])
+    wet = moved._replace(dirichlet=moved.dirichlet.at[free].set(True))
+    rebuilt, fresh = _preconditioner(c, wet, solver)  # a new surface row: rebuilt
+    assert int(fresh.age) == 1 and np.array_equal(rebuilt.system.dirichlet, wet.dirichlet)
+    _, solver = _preconditioner(c, moved, solver)  # third solve of the same one
+    built, solver = _preconditioner(c, moved, solver)  # served mg_reuse = 3: rebuilt
+    assert int(solver.age) == 1 and np.array_equal(built.system.weight, moved.weight)
+
+
+def test_rollout_reusing_the_preconditioner_keeps_the_trajectory():
+    """Over 20 steps of a small multigrid dam break, reusing the preconditioner (mg_reuse=10)
+    gives the trajectory of a build every step to within the CG tolerance, and reuses it."""
+    from jaxmps import scenes
+    from jaxmps.rollout import run_steps
+
+    finals, built = [], []
+    for reuse in (1, 10):
+        s = scenes.dam_break(l0=0.146 / 8, preconditioner="multigrid", mg_reuse=reuse)
+        final, diag = run_steps(s.config, s.params, s.state, 20)
+        finals.append(np.asarray(final.position))
+        built.append(int(np.sum(diag.preconditioner_built)))
+        assert int(np.bitwise_or.reduce(np.asarray(diag.flags))) == 0
+    assert built[0] == 20 and 2 <= built[1] < 20
+    assert np.max(np.abs(finals[1] - finals[0])) < 1e-8 * s.config.l0

@@ -114,3 +114,22 @@ def test_ppe_row_overflow_is_flagged(jit_step):
     assert "ppe_neighbors" in " ".join(neighbors.describe_errors(int(diag.flags)))
     with pytest.raises(ValueError, match="ppe_neighbors"):
         s.config.replace(ppe_neighbors=0)
+
+
+def test_rollout_starts_each_solve_from_the_last_two_solutions(jit_step):
+    """A rollout starts CG from 2 p^n - p^(n-1) of the unclipped solutions it carries; a lone
+    step only has the state's clipped pressure. Early in the a/8 classic dam break the
+    rollout needs fewer CG iterations per step (measured 26 against 28) for the same flow."""
+    from jaxmps.rollout import run_steps
+
+    s = scenes.dam_break(l0=0.146 / 8, method="classic")
+    final, diag = run_steps(s.config, s.params, s.state, 15)
+    state, alone = s.state, []
+    for _ in range(15):
+        state, d = jit_step(s.config, s.params, state)
+        alone.append(int(d.cg_iterations))
+    carried = np.asarray(diag.cg_iterations)
+    assert carried[0] == alone[0]  # the same first start
+    assert np.mean(carried[2:]) <= np.mean(alone[2:]) - 1
+    scale = np.max(np.abs(np.asarray(final.pressure)))
+    np.testing.assert_allclose(final.pressure, state.pressure, atol=1e-6 * scale)
