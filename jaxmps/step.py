@@ -81,7 +81,8 @@ def first_solver(config: Config, state: State) -> _Solver:
     """Before any solve only the state's pressure is known (clipped at 0 for classic MPS),
     and no preconditioner (a placeholder, built at the first solve)."""
     p = jax.lax.stop_gradient(state.pressure[: config.n_active])
-    built = pressure.empty_preconditioner(config, p.dtype) if config.multigrid else None
+    reused = config.multigrid and config.mg_reuse > 1
+    built = pressure.empty_preconditioner(config, p.dtype) if reused else None
     return _Solver(p, p, jnp.asarray(0, jnp.int32), built, jnp.asarray(config.mg_reuse, jnp.int32))
 
 
@@ -350,9 +351,8 @@ def advance(
         ppe_neighbors=system.needed,
         near_neighbors=search.max_near,
         rebuilt=search.rebuilt.astype(jnp.int32),
-        preconditioner_built=jnp.asarray(
-            (solver.age == 1) | (config.mg_reuse == 1) if config.multigrid else False, jnp.int32
-        ),
+        # a build sets the age to 1 (with mg_reuse = 1 it stays at its start, 1)
+        preconditioner_built=jnp.asarray(config.multigrid & (solver.age == 1), jnp.int32),
         max_displacement=displacement,
         flags=flags,
         probes=_measure_probes(config, new_state),
