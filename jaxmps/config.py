@@ -131,9 +131,9 @@ class Config:
             every step). It is built again sooner whenever the free surface, i.e. the set of
             PPE unknowns, changes: any SPD preconditioner leaves CG's solution unchanged, but
             one whose Dirichlet rows are not the system's mismatches their diagonals by ~1e8
-            (110-280 CG iterations a step late in the 5k dam break, against 20). With the
+            (91-282 CG iterations a step late in the 5k dam break, against 20). With the
             surface unchanged, as in the early dam break, a 1-10-step-old one took the same
-            iterations as a fresh one (18-19 at 5k classic).
+            iterations as a fresh one (18-19 at 5k classic; experiments/ppe_memory.py).
         courant_limit: C in u_max dt / l0 <= C, checked before the run and monitored.
         source: PPE source term. "density": gamma rho/dt^2 (n* - n0)/n0 (Koshizuka & Oka);
             "mixed": rho/dt div(u*) - gamma rho/dt^2 (n_ref - n0)/n0 from the discrete

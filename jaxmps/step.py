@@ -89,12 +89,12 @@ def first_solver(config: Config, state: State) -> _Solver:
 def _start(solver: _Solver) -> jnp.ndarray:
     """p_0 = 2 p^n - p^(n-1) once two solutions are known, else the last one.
 
-    The clipped pressure of the state is a poor start: measured on the dam break's steps
-    21-28 (5k classic, 7k sun), ||b - A p_0|| / ||b|| is 0.94-0.97 from it, 0.06-0.12 from
-    the unclipped p^n and 0.02-0.05 from the extrapolation, and CG needs 18-20 / 17 / 15-17
-    iterations (a quadratic extrapolation: 14-15). Late in the flow (5k sun, t = 0.26 s)
-    the pressure changes more from step to step than the extrapolation can follow:
-    0.5-0.9 from each start, 20 iterations."""
+    The clipped pressure of the state is a poor start (experiments/ppe_memory.py, the 5k
+    classic dam break's steps 21-31): ||b - A p_0|| / ||b|| is 0.93-0.96 from it, 0.11-0.12
+    from the unclipped p^n and 0.04-0.05 from the extrapolation, and CG needs 18.4 / 17.2 /
+    16.4 iterations (a quadratic extrapolation: 16.0). Late in the flow (5k sun, t = 0.26 s)
+    the pressure changes more from step to step than any extrapolation follows: 0.4-1.1 from
+    each start, 19.7-20.3 iterations."""
     return jnp.where(solver.solved >= 2, 2.0 * solver.last - solver.previous, solver.last)
 
 
