@@ -20,6 +20,15 @@ dummies. The coupling weight between active particles a and b is
     W_ab = w_ab + sum_{d in D(b)} w(|r_a - r_d|) + sum_{d in D(a)} w(|r_b - r_d|),
 
 computed identically from both sides, and the constants c move to the right-hand side.
+
+The right-hand side of a wall row. Its dummies' equations have one-sided supports (nothing
+lies beyond the outer layer), so the Galerkin row, with only the extrapolation constants c on
+its right, does not hold for the field the condition describes, p = rho f . r + const: a tank
+at rest then got 29 % of its hydrostatic pressure from the walls, and the rest had to come
+from the flow pressing into the floor (docs/decisions.md). A wall row's constant is therefore
+the row applied to that linear field, b_w = sum_b W_wb rho f_w . (r_w - r_b): on a lattice at
+rest p = rho f . r + const is then the exact solution of every row that has full support, the
+free surface setting the constant.
 """
 
 from __future__ import annotations
@@ -61,18 +70,22 @@ def wall_topology(
     return (first_wall + owner_local).astype(np.int32), table, normals
 
 
+def wall_body_force(params, position: jnp.ndarray, time=0.0) -> jnp.ndarray:
+    """f (M, 2): the body force per unit mass on tank particles at `position` (M, 2), which
+    rest in the tank frame: g for a fixed tank, g - U' (with the rotation terms for a
+    pitching tank) when params.motion is set."""
+    if params.motion is None:
+        return jnp.broadcast_to(params.gravity, position.shape)
+    with jax.named_scope("motion"):
+        return params.motion.wall_body_force(params.gravity, time, position)
+
+
 def dummy_offsets(config: Config, params, position: jnp.ndarray, time=0.0):
     """c_d = rho f . (r_d - r_w(d)) for every dummy (n_dummy,), f the body force per unit
-    mass at the wall particle in the tank frame: g for a fixed tank, g - U' (with the
-    rotation terms for a pitching tank) when params.motion is set."""
+    mass at the wall particle w(d) (`wall_body_force`)."""
     owner = jnp.asarray(config.dummy_owner.array)
-    na = config.n_active
-    if params.motion is None:
-        body = params.gravity
-    else:
-        with jax.named_scope("motion"):
-            body = params.motion.wall_body_force(params.gravity, time, position[owner])
-    return params.rho * operators.dot(position[na:] - position[owner], body)
+    body = wall_body_force(params, position[owner], time)
+    return params.rho * operators.dot(position[config.n_active :] - position[owner], body)
 
 
 def full_pressure(config: Config, q: jnp.ndarray, offsets: jnp.ndarray) -> jnp.ndarray:
@@ -90,19 +103,22 @@ def mapped_index(config: Config, index: jnp.ndarray) -> jnp.ndarray:
 
 
 def neumann_couplings(
-    config: Config, p: Pairs, position: jnp.ndarray, offsets: jnp.ndarray
+    config: Config, p: Pairs, position: jnp.ndarray, offsets: jnp.ndarray, wall_force: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
     """(target (n_active, K), weight (n_active, K), constant (n_active,)) of the Neumann PPE.
 
-    Row a, column k couples q_a to q_target with weight W (before the factor 2d/(lambda0 n0));
-    `constant` is sum_k w_ak c_k - sum_{k, d in D(a)} w(|r_d - r_b|) c_d, to be added to b.
+    Row a, column k couples q_a to q_target with weight W (before the factor 2d/(lambda0 n0)).
+    `constant`, to be added to b: on a fluid row sum_k w_ak c_k (its dummy neighbours'
+    extrapolation), on a wall row w the row applied to the linear field of the condition,
+    sum_k W_wk rho f_w . (r_w - r_target) (module docstring); wall_force (n_wall, 2) is
+    rho f_w at the wall particles.
     """
     na, nf = config.n_active, config.n_fluid
     re = config.re_laplacian * config.l0
     target = mapped_index(config, p.index)
     c_full = jnp.concatenate([jnp.zeros(na, offsets.dtype), offsets])
     w = p.w_laplacian
-    constant = jnp.sum(w * fusion.take(c_full, p.index), axis=1)
+    constant = jnp.sum(w[:nf] * fusion.take(c_full, p.index[:nf]), axis=1)
     # wall rows: couplings of their own dummies to the active neighbours b
     dummies = jnp.asarray(config.wall_dummies.array)  # (n_wall, L)
     has = dummies >= 0
@@ -115,9 +131,13 @@ def neumann_couplings(
         d2 = d2 + (xk[d_idx][:, None, :] - fusion.take(xk, col)[:, :, None]) ** 2
     dist = jnp.where(d2 > 0, jnp.sqrt(jnp.where(d2 > 0, d2, 1.0)), 0.0)
     extra = kernels.weight(dist, re) * (has[:, None, :] & col_active[..., None])
-    c_d = jnp.where(has, c_full[d_idx], 0.0)
     weight = w.at[nf:].add(jnp.sum(extra, axis=-1))
-    constant = constant.at[nf:].add(-jnp.sum(extra * c_d[:, None, :], axis=(1, 2)))
-    # a row's own dummies map onto the row itself: no coupling, only their constant
+    # a row's own dummies map onto the row itself: no coupling
     weight = jnp.where(target == jnp.arange(na)[:, None], 0.0, weight)
+    wall_target = target[nf:]
+    linear = 0.0
+    for k in range(position.shape[1]):  # rho f_w . (r_w - r_target), by component
+        xk = position[:, k]
+        linear = linear + wall_force[:, None, k] * (xk[nf:na, None] - fusion.take(xk, wall_target))
+    constant = jnp.concatenate([constant, jnp.sum(weight[nf:] * linear, axis=1)])
     return target, weight, constant

@@ -219,6 +219,24 @@ def _measure_probes(config: Config, state: State) -> jnp.ndarray:
         return probes.measure(config, state.position, state.pressure)
 
 
+def _divergence_velocity(config: Config, params: Params, state: State, u_star: jnp.ndarray):
+    """The velocities whose divergence drives the mixed source: u* on the fluid and, under the
+    Neumann wall condition, the tank particles' own prediction U* = dt f (they rest in the
+    tank frame, f = `boundary.wall_body_force`).
+
+    The Neumann condition n . grad p = rho n . f already supplies the pressure that holds the
+    fluid against f at the wall. Against walls at rest the divergence would count the same
+    dt f a second time, as the fluid's approach to the wall: at rest, the walls then carried
+    the hydrostatic field together with a velocity term of about twice its size, balanced by a
+    density term of the opposite sign, and the whole field flipped when that balance tipped
+    (docs/decisions.md)."""
+    if config.wall_condition != "neumann" or config.n_dummy == 0:
+        return u_star
+    nf = config.n_fluid
+    tank = boundary.wall_body_force(params, state.position[nf:], state.time)
+    return u_star.at[nf:].set(params.dt * tank)
+
+
 def step(config: Config, params: Params, state: State) -> tuple[State, Diagnostics]:
     """Advance `state` by params.dt: (static config, params, state) -> (state, diagnostics)."""
     search = _search(config, state.position, state.velocity)
@@ -278,13 +296,19 @@ def advance(
             n_ref = (
                 operators.number_density(near_n) if config.density_reference == "start" else n_star
             )
-            div_u = operators.divergence(config, near_n, u_star)
+            div_u = operators.divergence(
+                config, near_n, _divergence_velocity(config, params, state, u_star)
+            )
             source = pressure.mixed_source(config, params, div_u, n_ref)
     neumann = config.wall_condition == "neumann" and config.n_dummy > 0
     if neumann:
         with jax.named_scope("neumann"):
             offsets = boundary.dummy_offsets(config, params, x_star, state.time + dt)
-            couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets)
+            na = config.n_active
+            wall_force = params.rho * boundary.wall_body_force(
+                params, x_star[nf:na], state.time + dt
+            )
+            couplings = boundary.neumann_couplings(config, pairs_star, x_star, offsets, wall_force)
     else:
         couplings = None
     with jax.named_scope("assemble"):

@@ -7,6 +7,9 @@ import pytest
 
 import jaxmps
 from jaxmps import boundary, neighbors, operators, pressure, scenes
+from jaxmps.motion import Sway
+from jaxmps.state import as_motion_arrays
+from jaxmps.step import _divergence_velocity
 
 
 def test_wall_topology_owners_and_normals():
@@ -52,7 +55,8 @@ def _neumann_system(jit_step, steps=30, **options):
     n = operators.number_density(pairs)
     surface = n < c.surface_beta * c.n0
     offsets = boundary.dummy_offsets(c, params, x)
-    couplings = boundary.neumann_couplings(c, pairs, x, offsets)
+    wall_force = params.rho * boundary.wall_body_force(params, x[c.n_fluid : c.n_active])
+    couplings = boundary.neumann_couplings(c, pairs, x, offsets, wall_force)
     src = pressure.density_source(c, params, n)
     return c, pressure.assemble(c, params, pairs, surface, src, couplings, position=x)
 
@@ -78,3 +82,53 @@ def test_neumann_wall_pressure_at_rest_is_hydrostatic():
     expected = 1000 * 9.81 * (0.2 - c.l0 / 2 + c.l0 / 2)
     measured = r.pressures[late][:, bottom].mean()
     assert measured == pytest.approx(expected, rel=0.05)
+
+
+def _lattice_at_rest(**options):
+    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.01, **options)
+    c, x = s.config, s.state.position
+    table, _ = neighbors.build(c, x)
+    return s, c, x, table
+
+
+def test_neumann_ppe_without_source_is_hydrostatic_at_rest():
+    """With no source the Neumann PPE's solution is the field of its wall condition: slope
+    -rho g, and p = rho g (h - y) within half a spacing of the water line h (the surface
+    particles, p = 0, sit l0/2 below it)."""
+    s, c, x, table = _lattice_at_rest(wall_condition="neumann")
+    params = s.params
+    pairs = operators.pairs(c, x, table)
+    n = operators.number_density(operators.pairs(c, x, table, near=True))
+    surface = n < c.surface_beta * c.n0
+    offsets = boundary.dummy_offsets(c, params, x)
+    wall_force = params.rho * boundary.wall_body_force(params, x[c.n_fluid : c.n_active])
+    couplings = boundary.neumann_couplings(c, pairs, x, offsets, wall_force)
+    system = pressure.assemble(c, params, pairs, surface, jnp.zeros(c.n_active), couplings, x)
+    p, info = pressure.solve(c, system, jnp.zeros(c.n_active))
+    assert float(info.residual) < 1e-6
+    rho_g, h = 1000 * 9.81, 0.1
+    active = np.asarray(x[: c.n_active])
+    q = np.asarray(p)
+    deep = active[:, 1] < h - 3 * c.l0  # fluid and wall rows whose supports miss nothing above
+    slope = np.polyfit(active[deep, 1], q[deep], 1)[0]
+    assert slope == pytest.approx(-rho_g, rel=2e-3)
+    error = q[deep] - rho_g * (h - active[deep, 1])
+    assert np.abs(error).max() < 0.5 * rho_g * c.l0
+
+
+@pytest.mark.parametrize("motion", [None, "sway"])
+def test_divergence_source_vanishes_for_fluid_at_rest_in_the_tank(motion):
+    """Fluid at rest in the tank frame: u* = dt f, and the tank particles' own prediction
+    is dt f too, so the mixed source's divergence is zero next to the walls as inside."""
+    s, c, x, table = _lattice_at_rest()
+    params, state, nf = s.params, s.state.replace(time=jnp.asarray(0.3)), c.n_fluid
+    if motion == "sway":  # the tank accelerates sideways: f = g - X''(t)
+        params = params.replace(motion=as_motion_arrays(Sway(0.01, 2 * np.pi), "float64"))
+    f = boundary.wall_body_force(params, x[:nf], state.time)
+    u_star = state.velocity.at[:nf].set(params.dt * f)
+    u = _divergence_velocity(c, params, state, u_star)
+    div = operators.divergence(c, operators.pairs(c, x, table, near=True), u)
+    assert float(jnp.abs(div[:nf]).max()) * float(params.dt) < 1e-12
+    # walls held at rest would see the whole fluid pressing into the floor
+    div_rest = operators.divergence(c, operators.pairs(c, x, table, near=True), u_star)
+    assert float(jnp.abs(div_rest[:nf]).max()) * float(params.dt) > 1e-6
