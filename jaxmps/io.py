@@ -13,6 +13,11 @@ Layout:
                                              near_neighbors, rebuilt, preconditioner_built,
                                              max_displacement, flags)
     /probes/<name>/time, value (S,)          every step: s, and Pa (pressure) or m (level)
+    /restart/slot0, slot1/<i>                the carry after a frame (step.Carry: neighbour
+                                             table, last PPE solutions, preconditioner), its
+                                             leaves in tree order; two slots written in turn,
+                                             attribute `frame` (the frame it belongs to), so
+                                             that an interrupted write leaves the other one
     root attributes: scene, config (JSON), params (JSON), meta (JSON), jaxmps_version,
                      status ("running", "complete", "interrupted" or the error message),
                      frames (frames completely written), row_capacity, max_neighbors,
@@ -123,11 +128,34 @@ class Writer:
         f.attrs["frames"] = k + 1
         f.flush()
 
+    def carry(self, frame: int, leaves: list) -> None:
+        """Store the carry that continues the run from frame number `frame` (0-based), in slot
+        frame % 2; call it before `frame()` counts that frame."""
+        f = self.file
+        slot = f.require_group(f"restart/slot{frame % 2}")
+        slot.attrs["frame"] = -1  # invalid until every leaf is written
+        for i, leaf in enumerate(leaves):
+            value = np.asarray(leaf)
+            name = str(i)
+            kept = slot.get(name)
+            stale = kept is not None and (kept.shape, kept.dtype) != (value.shape, value.dtype)
+            if stale:  # the capacities grew since the slot was written
+                del slot[name]
+            if name in slot:
+                slot[name][...] = value
+            else:
+                slot.create_dataset(name, data=value)
+        for name in [k for k in slot if int(k) >= len(leaves)]:
+            del slot[name]
+        slot.attrs["frame"] = frame
+        f.flush()
+
     def restart(self) -> dict:
         """Truncate the file to its last complete frame and return what a restart needs:
         frames (time, step, position, velocity, pressure arrays), diagnostics and probe values
-        up to that frame's step, the capacities, and the run attributes. Diagnostics and
-        probes written after the last frame (an interrupted chunk) are dropped."""
+        up to that frame's step, the carry stored with it (leaves, None if the file has none),
+        the capacities, and the run attributes. Diagnostics and probes written after the last
+        frame (an interrupted chunk) are dropped."""
         f = self.file
         if "frames/step" not in f or "save_every" not in f.attrs:
             raise ValueError(
@@ -148,8 +176,11 @@ class Writer:
                 ds.resize(min(steps, ds.shape[0]), axis=0)
         f.attrs["status"] = "running"
         f.flush()
+        slots = [g for g in f.get("restart", {}).values() if int(g.attrs["frame"]) == n - 1]
+        carry = [slots[0][str(i)][()] for i in range(len(slots[0]))] if slots else None
         return dict(
             frames=frames,
+            carry=carry,
             diagnostics={k: ds[...] for k, ds in f["diagnostics"].items()},
             probes={name: g["value"][...] for name, g in f.get("probes", {}).items()},
             capacity={k: int(f.attrs[k]) for k in CAPACITIES if k in f.attrs},

@@ -19,7 +19,7 @@ from jaxmps.neighbors import (
     describe_errors,
 )
 from jaxmps.state import Params, State
-from jaxmps.step import Diagnostics, first_solver, rollout_steps, scan_steps
+from jaxmps.step import Carry, Diagnostics, first_carry, rollout_steps, scan_steps
 
 # overflow bit -> (the Diagnostics field with the need seen, the Config capacity it sizes)
 CAPACITIES = (
@@ -54,6 +54,15 @@ def run_steps(
     return rollout_steps(config, params, state, n_steps)
 
 
+@functools.partial(jax.jit, static_argnums=(0, 4))
+def run_chunk(
+    config: Config, params: Params, state: State, carry: Carry, n_steps: int
+) -> tuple[State, Carry, Diagnostics]:
+    """n_steps of the step from `carry` (`step.first_carry` at the start of a run): one chunk
+    of a longer run, which hands the returned carry to the next chunk."""
+    return scan_steps(config, params, state, carry, n_steps)
+
+
 @functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))
 def run_checkpointed(
     config: Config, params: Params, state: State, n_steps: int, chunk: int, truncate: bool = False
@@ -72,17 +81,17 @@ def run_checkpointed(
 
     @jax.checkpoint
     def inner(carry):
-        s, solver, diags = scan_steps(config, params, *carry, chunk)
-        return (s, solver), diags
+        s, carried, diags = scan_steps(config, params, *carry, chunk)
+        return (s, carried), diags
 
     def outer(carry, _):
         if truncate:
             carry = jax.tree_util.tree_map(jax.lax.stop_gradient, carry)
         return inner(carry)
 
-    # what the PPE solves leave (their start, the preconditioner) is handed from chunk to
-    # chunk: the same states as the plain rollout
-    first = (state, first_solver(config, state))
+    # the neighbour table and what the PPE solves leave are handed from chunk to chunk: the
+    # same states as the plain rollout
+    first = (state, first_carry(config, state))
     (final, _), diags = jax.lax.scan(outer, first, None, length=n_steps // chunk)
     return final, jax.tree_util.tree_map(lambda a: a.reshape(n_steps, *a.shape[2:]), diags)
 

@@ -1,10 +1,13 @@
 """The host driver: chunks of compiled steps, capacity regrowth, checks, progress, HDF5.
 
-Nothing here computes physics; it runs `rollout.run_steps` one output interval at a time,
-syncs with the device once per chunk to read the error flags, and decides what to do:
+Nothing here computes physics; it runs `rollout.run_chunk` one output interval at a time,
+handing the carry (neighbour table, PPE start and preconditioner: `step.Carry`) from chunk to
+chunk, so the trajectory does not depend on the output interval; it syncs with the device once
+per chunk to read the error flags, and decides what to do:
 
 - a cell-row or neighbour capacity overflow: grow that capacity, recompile, redo the chunk
-  (neighbours are never dropped);
+  (neighbours are never dropped), the carry started afresh at that chunk (its shapes follow
+  the capacities);
 - a particle out of the domain, a NaN, or a particle moving more than skin/2 in one step:
   stop with a `SimulationError` naming the step, what happened and what to change; the frames
   written so far stay in the HDF5 file.
@@ -32,8 +35,9 @@ from jaxmps.neighbors import (
     SKIN_EXCEEDED,
     describe_errors,
 )
-from jaxmps.rollout import grow_capacities, run_steps
+from jaxmps.rollout import grow_capacities, run_chunk
 from jaxmps.scenes._build import viscous_dt_limit
+from jaxmps.step import first_carry
 
 FATAL = OUT_OF_DOMAIN | NONFINITE | SKIN_EXCEEDED
 ADVICE = {
@@ -160,12 +164,13 @@ def simulate(
         writer = None
     frames = {"time": [], "step": [], "position": [], "velocity": [], "pressure": []}
 
-    def record(s):
+    def record(s, carry):
         t, step = float(s.time), int(s.step)
         pos, vel, pres = (np.asarray(a) for a in (s.position, s.velocity, s.pressure))
         for k, v in zip(frames, (t, step, pos, vel, pres), strict=True):
             frames[k].append(v)
         if writer:
+            writer.carry(len(frames["time"]) - 1, jax.tree_util.tree_leaves(carry))
             writer.frame(t, pos, vel, pres, step=step, capacity=config.capacities())
 
     diag_parts: list[dict] = []
@@ -173,7 +178,8 @@ def simulate(
     probe_names = [p.name for p in config.probes]
     done = 0
     if prior is None:
-        record(state)
+        carry = first_carry(config, state)
+        record(state, carry)
     else:
         for k in frames:
             frames[k] = list(prior["frames"][k])
@@ -194,6 +200,7 @@ def simulate(
             step=jnp.asarray(last["step"][-1], dtype=state.step.dtype),
         )
         done = int(last["step"][-1])
+        carry = _stored_carry(config, state, prior["carry"])
     done_before = done
     compile_time = 0.0
     run_time = 0.0
@@ -207,14 +214,12 @@ def simulate(
         while done < n_total:
             if config not in compiled:
                 t0 = clock.perf_counter()
-                compiled[config] = (
-                    jax.jit(run_steps, static_argnums=(0, 3))
-                    .lower(config, params, state, save_every)
-                    .compile()
-                )
+                compiled[config] = run_chunk.lower(
+                    config, params, state, carry, save_every
+                ).compile()
                 compile_time += clock.perf_counter() - t0
             t0 = clock.perf_counter()
-            new_state, diag = compiled[config](params, state)
+            new_state, new_carry, diag = compiled[config](params, state, carry)
             diag = jax.tree_util.tree_map(np.asarray, diag)
             run_time += clock.perf_counter() - t0
             flags = int(np.bitwise_or.reduce(diag.flags))
@@ -227,6 +232,7 @@ def simulate(
                         "reduce dt or enable collisions"
                     )
                 config = grow_capacities(config, flags, diag)
+                carry = first_carry(config, state)
                 continue
             if flags & FATAL:
                 first = int(np.argmax((diag.flags & FATAL) != 0))
@@ -253,7 +259,7 @@ def simulate(
                     f"{config.courant_limit} near t = {float(diag.time[-1]):.4g} s",
                     stacklevel=2,
                 )
-            state = new_state
+            state, carry = new_state, new_carry
             done += save_every
             part = {k: np.asarray(v) for k, v in diag._asdict().items() if k != "probes"}
             diag_parts.append(part)
@@ -261,7 +267,7 @@ def simulate(
             if writer:
                 writer.diagnostics(part)
                 writer.probes(probe_names, part["time"], probe_parts[-1])
-            record(state)
+            record(state, carry)
             if progress and (done >= n_total or clock.perf_counter() - last_report > 1.0):
                 last_report = clock.perf_counter()
                 # run time only: the first chunk's compilation would inflate the estimate
@@ -327,6 +333,21 @@ def simulate(
         probes=probe_series,
         steps=np.asarray(frames["step"]),
         case=case if prior is None else prior["case"],
+    )
+
+
+def _stored_carry(config, state, leaves: list | None):
+    """The carry a file stored with its last frame, in the structure `first_carry` gives for
+    this config (a file without one: a fresh carry, so the resumed run starts its solver
+    afresh)."""
+    fresh = first_carry(config, state)
+    if leaves is None:
+        return fresh
+    template, treedef = jax.tree_util.tree_flatten(fresh)
+    if [np.shape(a) for a in template] != [np.shape(a) for a in leaves]:
+        raise ValueError("the carry stored in the result file does not fit this scene")
+    return jax.tree_util.tree_unflatten(
+        treedef, [jnp.asarray(a, dtype=t.dtype) for a, t in zip(leaves, template, strict=True)]
     )
 
 

@@ -384,29 +384,45 @@ def advance(
     return new_state, search, solver, diag
 
 
-def scan_steps(
-    config: Config, params: Params, state: State, solver: _Solver, n_steps: int
-) -> tuple[State, _Solver, Diagnostics]:
-    """lax.scan of the step over n_steps from `solver` (what the earlier solves left,
-    `first_solver` at the start of a run): (final state, solver after it, stacked Diagnostics).
+class Carry(NamedTuple):
+    """What a rollout hands from step to step besides the state: the neighbour table with
+    the positions it was built at (`_Search`) and what the PPE solves left (`_Solver`). A
+    run cut into chunks that hand it on takes exactly the steps of one scan over all of them,
+    bit for bit (`simulate` carries it across its output intervals and stores it for a
+    restart)."""
 
-    The neighbour table is searched at the start and carried through the scan, searched again
-    only in the steps where some particle has moved more than skin/2 from where it was built;
-    so are the last two PPE solutions, from which each solve starts (`_start`), and the
-    multigrid preconditioner (`_preconditioner`). Chunks of a run that hand the solver on
-    give the same states as one scan over all their steps.
+    search: _Search
+    solver: _Solver
+
+
+def first_carry(config: Config, state: State) -> Carry:
+    """The carry at the start of a run: a search at (ahead of) the state's positions and
+    `first_solver`."""
+    return Carry(_search(config, state.position, state.velocity), first_solver(config, state))
+
+
+def scan_steps(
+    config: Config, params: Params, state: State, carry: Carry, n_steps: int
+) -> tuple[State, Carry, Diagnostics]:
+    """lax.scan of the step over n_steps from `carry` (`first_carry` at the start of a run):
+    (final state, carry after it, stacked Diagnostics).
+
+    The neighbour table is carried through the scan, searched again only in the steps where
+    some particle has moved more than skin/2 from where it was built; so are the last two
+    PPE solutions, from which each solve starts (`_start`), and the multigrid preconditioner
+    (`_preconditioner`).
     """
 
     def body(carry, _):
         new_state, search, solver, diag = advance(config, params, *carry)
         return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt)), solver), diag
 
-    first = (state, _search(config, state.position, state.velocity), solver)
-    (final, _, solver), diags = jax.lax.scan(body, first, None, length=n_steps)
-    return final, solver, diags
+    first = (state, carry.search, carry.solver)
+    (final, search, solver), diags = jax.lax.scan(body, first, None, length=n_steps)
+    return final, Carry(search, solver), diags
 
 
 def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
     """lax.scan of the step over n_steps from `state`: (final state, stacked Diagnostics)."""
-    final, _, diags = scan_steps(config, params, state, first_solver(config, state), n_steps)
+    final, _, diags = scan_steps(config, params, state, first_carry(config, state), n_steps)
     return final, diags

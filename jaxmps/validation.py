@@ -76,7 +76,12 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
         mean of rho g (h - y) there (h = water depth from the scene).
     interior_noise: RMS of (p - rho g (h - y)) / (rho g h) over fluid particles deeper than
         3 l0 below the surface.
-    max_speed: max |u| over all frames / sqrt(g h); escaped: fluid particles outside the tank.
+    worst_frame_noise: the largest RMS of one frame (every frame after the first counts);
+    worst_frame_time: its time; worst_frame_offset: the mean interior deviation of that
+        frame / (rho g h) (a whole-field flip shows here, noise averages out);
+    noisy_frames: frames whose RMS exceeds 0.1 rho g h.
+    max_speed: max |u| over all frames / sqrt(g h); late_max_speed: the same over
+        t >= settle t_end; escaped: fluid particles outside the tank.
     """
     rho = float(result.params["rho"])
     g = -float(np.asarray(result.params["gravity"])[1])
@@ -94,12 +99,20 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
     interior = y0 < h - 3 * l0
     speed = np.linalg.norm(result.velocities[:, fluid], axis=-1)
     inside = (x > 0) & (x < result.meta["tank_width"]) & (y > 0)
+    deviation = (p - ref)[:, interior] / (rho * g * h)
+    frame_noise = np.sqrt(np.mean(deviation**2, axis=1))
+    worst = 1 + int(np.argmax(frame_noise[1:])) if len(t) > 1 else 0
     return {
         "bottom_pressure_error": float(p[late][:, bottom].mean() / ref[late][:, bottom].mean() - 1),
         "interior_noise": float(
             np.sqrt(np.mean((p - ref)[late][:, interior] ** 2)) / (rho * g * h)
         ),
+        "worst_frame_noise": float(frame_noise[worst]),
+        "worst_frame_time": float(t[worst]),
+        "worst_frame_offset": float(deviation[worst].mean()),
+        "noisy_frames": int((frame_noise[1:] > 0.1).sum()),
         "max_speed": float(speed.max() / math.sqrt(g * h)),
+        "late_max_speed": float(speed[late].max() / math.sqrt(g * h)),
         "escaped": int((~inside[-1]).sum()),
         "surface_rise": float((y[-1].max() - y[0].max()) / l0),
     }
