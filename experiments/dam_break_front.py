@@ -1,11 +1,12 @@
 """Dam break (Martin & Moyce 1952, n^2 = 2): surge front Z(T) at several resolutions.
 
-    python experiments/dam_break_front.py [--resolutions 10 20 40] [--gammas 0.2 1.0]
+    python experiments/dam_break_front.py [--resolutions 10 20 40] [--gammas 0.2 1.0] [--tag NAME]
 
 For each resolution a/n and source relaxation gamma: the RMS error of Z over the data points,
 raw and after the best time shift |dT| <= 0.3 (the experiment's time origin is uncertain), the
 run time (compile separate), particle count, steps and mean CG iterations. Writes
-experiments/results/dam_break_front.{md,csv,png}.
+experiments/results/dam_break_front[_TAG].{md,csv,png}. The scene's own method is sun: gamma 0.1 is
+the sun preset.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ def main() -> None:
     ap.add_argument("--resolutions", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--gammas", type=float, nargs="+", default=[0.2, 1.0])
     ap.add_argument("--t-end", type=float, default=0.28)
+    ap.add_argument("--tag", default="")
     args = ap.parse_args()
     rows, curves = [], []
     for gamma in args.gammas:
@@ -59,10 +61,9 @@ def main() -> None:
                 )
             )
             print(rows[-1], flush=True)
-    write_table("dam_break_front", rows)
-    plotting.front_plot(
-        curves, validation.martin_moyce(), os.path.join(RESULTS, "dam_break_front.png")
-    )
+    name = "dam_break_front" + (f"_{args.tag}" if args.tag else "")
+    write_table(name, rows)
+    plotting.front_plot(curves, validation.martin_moyce(), os.path.join(RESULTS, f"{name}.png"))
 
 
 if __name__ == "__main__":
