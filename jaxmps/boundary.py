@@ -24,11 +24,11 @@ computed identically from both sides, and the constants c move to the right-hand
 The right-hand side of a wall row. Its dummies' equations have one-sided supports (nothing
 lies beyond the outer layer), so the Galerkin row, with only the extrapolation constants c on
 its right, does not hold for the field the condition describes, p = rho f . r + const: a tank
-at rest then got 29 % of its hydrostatic pressure from the walls, and the rest had to come
-from the flow pressing into the floor (docs/decisions.md). A wall row's constant is therefore
-the row applied to that linear field, b_w = sum_b W_wb rho f_w . (r_w - r_b): on a lattice at
-rest p = rho f . r + const is then the exact solution of every row that has full support, the
-free surface setting the constant.
+at rest then got about a quarter of its hydrostatic pressure from the walls, and the rest had
+to come from the flow pressing into the floor (docs/decisions.md). A wall row's constant is
+therefore the row applied to that linear field, b_w = sum_b W_wb rho f_w . (r_w - r_b): on a
+lattice at rest p = rho f . r + const is then the exact solution of every row that has full
+support, the free surface setting the constant.
 """
 
 from __future__ import annotations

@@ -226,9 +226,8 @@ def _divergence_velocity(config: Config, params: Params, state: State, u_star: j
 
     The Neumann condition n . grad p = rho n . f already supplies the pressure that holds the
     fluid against f at the wall. Against walls at rest the divergence would count the same
-    dt f a second time, as the fluid's approach to the wall: at rest, the walls then carried
-    the hydrostatic field together with a velocity term of about twice its size, balanced by a
-    density term of the opposite sign, and the whole field flipped when that balance tipped
+    dt f a second time, as the fluid's approach to the wall: at rest, the velocity term then
+    carried several times the hydrostatic field, against a density term of the opposite sign
     (docs/decisions.md)."""
     if config.wall_condition != "neumann" or config.n_dummy == 0:
         return u_star
