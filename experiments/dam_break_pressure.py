@@ -1,6 +1,7 @@
 """Dam-break pressure and levels: Lobovsky et al. (2014) H = 0.3 m and Zhou et al. (1999).
 
     python experiments/dam_break_pressure.py [--case lobovsky zhou] [--method sun] [--l0 ...]
+        [--set KEY=VALUE ...] [--tag NAME]
 
 Lobovsky: sensors 1-3 on the downstream wall (y = 3, 15, 30 mm): impact time T = t sqrt(g/H)
 (first crossing of p = 0.5 rho g H), peak, impulse over the first impact (integral of
@@ -8,12 +9,14 @@ p/(rho g H) dT over T_impact - 0.1 .. T_impact + 1), plateau (mean over T = 3.5 
 RMS of the water levels H1-H3 (h/H) over T <= 6; the simulated gate opening is instantaneous.
 Zhou: P2 on the far wall at 0.16 m, aligned by its first impact (the data's time origin is
 offset; the offset found is reported), RMS error over the 1.5 s after impact / (rho g H).
-Writes experiments/results/dam_break_pressure_<case>.{md,csv,png}.
+--set: scene options on top of the method (JSON values). Writes
+experiments/results/dam_break_pressure_<case>_<method>[_TAG].{md,csv,png}.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 
@@ -47,9 +50,9 @@ def impact_metrics(T: np.ndarray, p: np.ndarray) -> dict:
     )
 
 
-def lobovsky(method: str, l0: float) -> list[dict]:
+def lobovsky(method: str, l0: float, options: dict, name: str) -> list[dict]:
     H = 0.3
-    s = scenes.dam_break_lobovsky(l0=l0, method=method)
+    s = scenes.dam_break_lobovsky(l0=l0, method=method, **options)
     scale = math.sqrt(G / H)
     r = jaxmps.simulate(s, 6.2 / scale, progress=False)
     rows = []
@@ -97,15 +100,15 @@ def lobovsky(method: str, l0: float) -> list[dict]:
         ax.legend(fontsize=6, ncol=3)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(RESULTS, f"dam_break_pressure_lobovsky_{method}.png"), dpi=120)
+    fig.savefig(os.path.join(RESULTS, f"{name}.png"), dpi=120)
     for row in rows:
         row.update(run_s=r.summary["run_time_s"], particles=s.config.n_total, l0=l0)
     return rows
 
 
-def zhou(method: str, l0: float) -> list[dict]:
+def zhou(method: str, l0: float, options: dict, name: str) -> list[dict]:
     H = 0.6
-    s = scenes.dam_break_zhou(l0=l0, method=method)
+    s = scenes.dam_break_zhou(l0=l0, method=method, **options)
     r = jaxmps.simulate(s, 2.2, progress=False)
     sim = r.probes["P2"]
     data = np.loadtxt(os.path.join(DATA, "zhou_1999_p2.csv"), delimiter=",", skiprows=1)
@@ -121,7 +124,7 @@ def zhou(method: str, l0: float) -> list[dict]:
     ax.set(xlabel="t [s] (data clock)", ylabel="P2 [Pa]")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(os.path.join(RESULTS, f"dam_break_pressure_zhou_{method}.png"), dpi=120)
+    fig.savefig(os.path.join(RESULTS, f"{name}.png"), dpi=120)
     return [
         dict(
             case="zhou",
@@ -144,13 +147,15 @@ def main() -> None:
     ap.add_argument("--method", default="sun")
     ap.add_argument("--l0-lobovsky", type=float, default=0.01)
     ap.add_argument("--l0-zhou", type=float, default=0.02)
+    ap.add_argument("--set", nargs="*", default=[], help="scene options KEY=VALUE (JSON values)")
+    ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    if "lobovsky" in args.case:
-        write_table(
-            f"dam_break_pressure_lobovsky_{args.method}", lobovsky(args.method, args.l0_lobovsky)
-        )
-    if "zhou" in args.case:
-        write_table(f"dam_break_pressure_zhou_{args.method}", zhou(args.method, args.l0_zhou))
+    options = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    tag = f"_{args.tag}" if args.tag else ""
+    for case, run, l0 in (("lobovsky", lobovsky, args.l0_lobovsky), ("zhou", zhou, args.l0_zhou)):
+        if case in args.case:
+            name = f"dam_break_pressure_{case}_{args.method}{tag}"
+            write_table(name, run(args.method, l0, options, name))
 
 
 if __name__ == "__main__":

@@ -31,23 +31,33 @@ BANDS = ((0, 1.5), (1.5, 3.5), (3.5, 6.5), (6.5, 1e9))
 
 
 def jacobian(config, params, state) -> np.ndarray:
-    nf = config.n_fluid
+    """d(x', u', p')/d(x, u, p) over the fluid's positions and velocities and every
+    particle's pressure (a step reads the last pressure: the CG start, the corrected
+    Laplacian's gradient)."""
+    nf, n = config.n_fluid, state.pressure.shape[0]
 
     def f(z):
-        x, u = z[: 2 * nf].reshape(nf, 2), z[2 * nf :].reshape(nf, 2)
+        x, u = z[: 2 * nf].reshape(nf, 2), z[2 * nf : 4 * nf].reshape(nf, 2)
         moved = state.replace(
-            position=state.position.at[:nf].set(x), velocity=state.velocity.at[:nf].set(u)
+            position=state.position.at[:nf].set(x),
+            velocity=state.velocity.at[:nf].set(u),
+            pressure=z[4 * nf :],
         )
         new, _ = step_module.step(config, params, moved)
-        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel()])
+        return jnp.concatenate(
+            [new.position[:nf].ravel(), new.velocity[:nf].ravel(), new.pressure]
+        )
 
-    z = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel()])
+    z = jnp.concatenate(
+        [state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure]
+    )
+    assert z.shape[0] == 4 * nf + n
     return np.asarray(jax.jit(jax.jacfwd(f))(z))
 
 
 def where(vector: np.ndarray, depth: np.ndarray) -> str:
     nf = len(depth)
-    amplitude = np.linalg.norm(np.abs(vector[2 * nf :]).reshape(nf, 2), axis=1)
+    amplitude = np.linalg.norm(np.abs(vector[2 * nf : 4 * nf]).reshape(nf, 2), axis=1)
     amplitude /= amplitude.max()
     return " / ".join(f"{amplitude[(depth >= a) & (depth < b)].max():.2f}" for a, b in BANDS)
 
