@@ -44,13 +44,9 @@ def jacobian(config, params, state) -> np.ndarray:
             pressure=z[4 * nf :],
         )
         new, _ = step_module.step(config, params, moved)
-        return jnp.concatenate(
-            [new.position[:nf].ravel(), new.velocity[:nf].ravel(), new.pressure]
-        )
+        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel(), new.pressure])
 
-    z = jnp.concatenate(
-        [state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure]
-    )
+    z = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure])
     assert z.shape[0] == 4 * nf + n
     return np.asarray(jax.jit(jax.jacfwd(f))(z))
 
