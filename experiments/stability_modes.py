@@ -6,7 +6,12 @@ The step maps the fluid's (x, u) to (x', u'); its Jacobian at a state of the 0.3
 tank (l0 = depth / per-depth) is taken by forward mode and its eigenvalues computed. An
 eigenvalue above 1 is a mode that grows every step, one below -1 a mode that flips sign and
 grows (a period-2 oscillation). For the two extreme ones the script says where the mode lives
-(the largest velocity amplitude by depth below the top particle, in l0). --settle: steps
+(the largest velocity amplitude by depth below the top particle, in l0), how much it changes
+the number density (`density_change`: RMS of dn/n0 per l0 of the largest displacement), and
+what drives it: the velocity increment of one step along the mode's displacement dx,
+(du' . dx)/(dt |dx|^2) [1/s^2], split into the part from the gradient's dependence on the
+positions at the step's pressure (`geometric`) and the part from the change of the pressure
+(`pressure_change`); a growing mode has a positive sum, ~ (ln lambda / dt)^2. --settle: steps
 rolled before the Jacobian is taken (0: the initial lattice). Writes
 experiments/results/stability_modes[_TAG].{md,csv}.
 """
@@ -23,7 +28,7 @@ import numpy as np
 from _table import write_table
 
 import jaxmps  # noqa: F401  (float64)
-from jaxmps import scenes
+from jaxmps import operators, scenes
 from jaxmps.rollout import run_steps
 
 step_module = sys.modules["jaxmps.step"]
@@ -49,6 +54,52 @@ def jacobian(config, params, state) -> np.ndarray:
     z = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure])
     assert z.shape[0] == 4 * nf + n
     return np.asarray(jax.jit(jax.jacfwd(f))(z))
+
+
+def anatomy(config, params, state, vector) -> dict:
+    """density_change, geometric and pressure_change of the mode `vector` (see above)."""
+    nf, dt = config.n_fluid, params.dt
+    v = np.real(vector)
+    dx = jnp.asarray(v[: 2 * nf].reshape(nf, 2))
+    du = jnp.asarray(v[2 * nf : 4 * nf].reshape(nf, 2))
+    dp = jnp.asarray(v[4 * nf :])
+
+    def run(x, u, p):
+        moved = state.replace(
+            position=state.position.at[:nf].set(x),
+            velocity=state.velocity.at[:nf].set(u),
+            pressure=p,
+        )
+        new, _ = step_module.step(config, params, moved)
+        return new.pressure, new.velocity[:nf]
+
+    z = (state.position[:nf], state.velocity[:nf], state.pressure)
+    (p_new, _), (dp_new, du_new) = jax.jvp(run, z, (dx, du, dp))
+    # the predictor x* = x + dt (u + dt f): at rest f = g, the same for every particle
+    x_star = state.position.at[:nf].add(dt * (state.velocity[:nf] + dt * params.gravity))
+    table = step_module._search(config, x_star).table
+
+    def gradient(x, p):
+        pairs = operators.pairs(config, x_star.at[:nf].set(x), table, near=True)
+        return operators.pressure_gradient(config, pairs, p)[:nf]
+
+    _, geometric = jax.jvp(lambda x: gradient(x, p_new), (x_star[:nf],), (dx + dt * du,))
+    _, pressure = jax.jvp(lambda p: gradient(x_star[:nf], p), (p_new,), (dp_new,))
+
+    def along(a):
+        return float(jnp.vdot(a, dx) / jnp.vdot(dx, dx) / dt)
+
+    def density(x):
+        pairs = operators.pairs(config, state.position.at[:nf].set(x), table, near=True)
+        return operators.number_density(pairs)[:nf] / config.n0
+
+    _, dn = jax.jvp(density, (state.position[:nf],), (dx,))
+    return dict(
+        density_change=float(jnp.sqrt(jnp.mean(dn**2)) * config.l0 / jnp.max(jnp.abs(dx))),
+        increment=along(du_new - du),
+        geometric=along(-dt / params.rho * geometric),
+        pressure_change=along(-dt / params.rho * pressure),
+    )
 
 
 def where(vector: np.ndarray, depth: np.ndarray) -> str:
@@ -89,6 +140,7 @@ def main() -> None:
                     imaginary=float(values[k].imag),
                     growing_modes=int((np.abs(values) > 1 + 1e-9).sum()),
                     velocity_by_depth=where(vectors[:, k], depth_l0),
+                    **anatomy(c, params, state, vectors[:, k]),
                 )
             )
             print(rows[-1], flush=True)

@@ -299,7 +299,7 @@ def advance(
             with jax.named_scope("motion"):
                 body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
         if config.hyperviscosity:
-            body = body + viscosity.hyperviscous_acceleration(config, params, pairs_n, lap_u)
+            body = body + viscosity.hyperviscous_acceleration(config, params, pairs_n, u0)
         u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
         x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star, u_star)

@@ -1,6 +1,5 @@
 """The hyperviscosity (viscosity.py): -nu4 <lap <lap u>> on a lattice, where its value is known."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -45,8 +44,7 @@ def test_bi_laplacian_of_a_sine_is_its_symbol_squared(lattice, wavelength):
     k = 2 * np.pi / (wavelength * L0)
     u = jnp.stack([jnp.sin(k * pos[:, 0]), jnp.zeros(pos.shape[0])], axis=1)
     params = make_params(1e-3, hyperviscosity_coefficient=3.0)
-    lap_u = operators.laplacian(c, pairs, u)
-    a = np.asarray(viscosity.hyperviscous_acceleration(c, params, pairs, lap_u))
+    a = np.asarray(viscosity.hyperviscous_acceleration(c, params, pairs, u))
     nu4 = float(viscosity.hyperviscosity(c, 3.0, (0.0, -9.81)))
     expected = -nu4 * _symbol(c, k) ** 2 * np.sin(k * np.asarray(pos[:, 0]))
     np.testing.assert_allclose(a[interior, 0], expected[interior], rtol=1e-9, atol=1e-12 * nu4)
@@ -61,18 +59,30 @@ def test_the_symbol_tends_to_the_continuum_for_long_waves(lattice):
     np.testing.assert_allclose(error[0] / error[1], 4.0, rtol=0.05)
 
 
-def test_hyperviscosity_only_removes_kinetic_energy(lattice):
-    """sum_i u_i . a_i = -nu4 |L u|^2 <= 0 for any velocity field (L symmetric)."""
-    c, pos, pairs, _ = lattice
+def test_a_linear_velocity_field_is_not_damped_anywhere(lattice):
+    """Exact for linear fields to the edge of the block (a cut support, as at a wall or the
+    free surface): a shear flow past a wall or along the surface keeps its speed."""
+    c, pos, pairs, interior = lattice
     params = make_params(1e-3, hyperviscosity_coefficient=3.0)
-    for seed in range(3):
-        u = jax.random.normal(jax.random.PRNGKey(seed), pos.shape)
-        lap_u = operators.laplacian(c, pairs, u)
-        a = viscosity.hyperviscous_acceleration(c, params, pairs, lap_u)
-        power = float(jnp.sum(u * a))
-        nu4 = float(viscosity.hyperviscosity(c, 3.0, (0.0, -9.81)))
-        np.testing.assert_allclose(power, -nu4 * float(jnp.sum(lap_u * lap_u)), rtol=1e-9)
-        assert power < 0
+    u = pos @ jnp.array([[0.3, 2.0], [-1.0, 0.5]]).T + jnp.array([0.7, -0.2])
+    a = np.asarray(viscosity.hyperviscous_acceleration(c, params, pairs, u))
+    nu4 = float(viscosity.hyperviscosity(c, 3.0, (0.0, -9.81)))
+    scale = nu4 * 2.0 / L0**3  # what a cut support leaves of |grad u| ~ 2 without the correction
+    assert np.abs(a).max() < 1e-9 * scale
+    assert not interior.all()
+
+
+def test_the_square_lattice_mode_of_sliding_rows_is_damped_at_the_rate_it_grows(lattice):
+    """Rows sliding in alternate directions (u_x = (-1)^row): the mode a fluid at rest grows
+    at ~ sqrt(g/l0); at alpha = 3 the term damps it faster than sqrt(|g|/l0) inside."""
+    c, pos, pairs, interior = lattice
+    params = make_params(1e-3, hyperviscosity_coefficient=3.0)
+    row = np.floor(np.asarray(pos[:, 1]) / L0).astype(int)
+    u = jnp.stack([jnp.asarray((-1.0) ** row), jnp.zeros(pos.shape[0])], axis=1)
+    a = np.asarray(viscosity.hyperviscous_acceleration(c, params, pairs, u))
+    rate = -a[interior, 0] / np.asarray(u[interior, 0])
+    np.testing.assert_allclose(rate, rate[0], rtol=1e-9)  # an eigenmode inside
+    assert rate[0] > np.sqrt(9.81 / L0)
 
 
 def test_nu4_scales_as_l0_to_the_three_and_a_half():
