@@ -105,10 +105,6 @@ class Config:
             missing neighbours, pressure.ghost_weight). The row stays symmetric and
             diagonally dominant (SPD). Its source loses the density term (the deficit of n
             there is the truncated support), and its gradient takes p^_i = 0 (the air).
-        hyperviscosity: the hyperviscous term -nu4 <lap <lap u>> in the explicit step
-            (step.hyperviscous_acceleration), nu4 = alpha l0^3 sqrt(|g| l0) with alpha =
-            Params.hyperviscosity_coefficient: it damps the particle-scale modes that the
-            pressure load makes grow in a fluid at rest (docs/physics.md).
         collision: the classic pairwise collision safeguard on/off.
         collision_distance: in units of l0; approaching pairs closer than this collide (0.5).
         collision_restitution: coefficient of restitution e of that collision (0.2).
@@ -184,7 +180,6 @@ class Config:
     surface_beta: float = 0.97
     clip_negative_pressure: bool = True
     free_surface: str = "particle"
-    hyperviscosity: bool = False
     collision: bool = True
     collision_distance: float = 0.5
     collision_restitution: float = 0.2

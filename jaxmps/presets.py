@@ -12,11 +12,7 @@
 from __future__ import annotations
 
 # settings that belong to a switch (used when one modification is switched on alone)
-DEPENDS = {
-    "source": ("gamma", "density_reference"),
-    "shifting": ("shift_coefficient",),
-    "hyperviscosity": ("hyperviscosity_coefficient",),
-}
+DEPENDS = {"source": ("gamma", "density_reference"), "shifting": ("shift_coefficient",)}
 
 
 def classic() -> dict:
@@ -47,7 +43,7 @@ def sun() -> dict:
 
 
 PRESETS = {"classic": classic, "sun": sun}
-PARAM_KEYS = ("gamma", "shift_coefficient", "hyperviscosity_coefficient")
+PARAM_KEYS = ("gamma", "shift_coefficient")
 
 
 def resolve(method: str | dict, overrides: dict) -> tuple[dict, dict]:

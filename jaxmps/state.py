@@ -49,9 +49,7 @@ class Params:
     scene's Courant step, see pressure.mixed_source); gravity (2,) [m/s^2]; rho: density
     [kg/m^3]; nu: kinematic viscosity [m^2/s]; gamma: relaxation of the number-density PPE
     source (1 in Koshizuka & Oka 1996, 0.2 in the textbook sample code); shift_coefficient:
-    C of the particle shifting (shifting.py; used only when Config.shifting is on);
-    hyperviscosity_coefficient: alpha of the hyperviscosity nu4 = alpha l0^3 sqrt(|g| l0)
-    (step.hyperviscous_acceleration; used only when Config.hyperviscosity is on); motion:
+    C of the particle shifting (shifting.py; used only when Config.shifting is on); motion:
     the tank motion (`jaxmps.motion`, a pytree of differentiable numbers) or None for a
     fixed tank.
     """
@@ -63,7 +61,6 @@ class Params:
     nu: jnp.ndarray
     gamma: jnp.ndarray
     shift_coefficient: jnp.ndarray
-    hyperviscosity_coefficient: jnp.ndarray
     motion: object = None
 
     def replace(self, **changes) -> Params:
@@ -92,8 +89,7 @@ class Params:
 
 def check_physical(values: dict) -> None:
     """Refuse physically meaningless parameters before anything is built: rho > 0,
-    nu >= 0, gamma >= 0, shift_coefficient >= 0, hyperviscosity_coefficient >= 0, dt and
-    dt_ref > 0, all finite, and a finite
+    nu >= 0, gamma >= 0, shift_coefficient >= 0, dt and dt_ref > 0, all finite, and a finite
     gravity vector of two components. Raises ValueError naming every bad value."""
     problems = []
     rules = {
@@ -101,7 +97,6 @@ def check_physical(values: dict) -> None:
         "nu": (lambda v: v >= 0, ">= 0 [m^2/s]"),
         "gamma": (lambda v: v >= 0, ">= 0"),
         "shift_coefficient": (lambda v: v >= 0, ">= 0"),
-        "hyperviscosity_coefficient": (lambda v: v >= 0, ">= 0"),
         "dt": (lambda v: v > 0, "> 0 [s]"),
         "dt_ref": (lambda v: v > 0, "> 0 [s]"),
     }
@@ -133,7 +128,6 @@ def make_params(
     nu: float = 1.0e-6,
     gamma: float = 0.2,
     shift_coefficient: float = 0.0,
-    hyperviscosity_coefficient: float = 0.0,
     motion=None,
     dt_ref: float | None = None,
     dtype: str = "float64",
@@ -148,7 +142,6 @@ def make_params(
             nu=nu,
             gamma=gamma,
             shift_coefficient=shift_coefficient,
-            hyperviscosity_coefficient=hyperviscosity_coefficient,
         )
     )
     as_array = lambda v: jnp.asarray(v, dtype=dtype)  # noqa: E731
@@ -160,7 +153,6 @@ def make_params(
         nu=as_array(nu),
         gamma=as_array(gamma),
         shift_coefficient=as_array(shift_coefficient),
-        hyperviscosity_coefficient=as_array(hyperviscosity_coefficient),
         motion=None if motion is None else as_motion_arrays(motion, dtype),
     )
 

@@ -30,7 +30,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps import boundary, neighbors, operators, pressure, probes, shifting, viscosity
+from jaxmps import boundary, neighbors, operators, pressure, probes, shifting
 from jaxmps.config import Config
 from jaxmps.flags import Flag
 from jaxmps.neighbors import NeighborTable
@@ -298,8 +298,6 @@ def advance(
         else:  # tank-frame fictitious forces (motion.py)
             with jax.named_scope("motion"):
                 body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
-        if config.hyperviscosity:
-            body = body + viscosity.hyperviscous_acceleration(config, params, pairs_n, u0)
         u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
         x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star, u_star)

@@ -2,12 +2,9 @@
 
 - Courant: u dt / l0 <= C (Config.courant_limit, 0.2 by default) for the reference speed
   u_ref of the scene (2 sqrt(g H), the Ritter front speed, unless a scene sets another);
-- explicit viscosity: dt <= 0.1 l0^2 / nu for the MPS Laplacian at re = 3.1 l0;
-- explicit hyperviscosity (Config.hyperviscosity): dt <= lambda0^2 / (64 nu4), half the
-  bound dt nu4 rho(L)^2 <= 2 with the Gershgorin bound rho(L) <= 4d/lambda0 of the MPS
-  Laplacian L.
+- explicit viscosity: dt <= 0.1 l0^2 / nu for the MPS Laplacian at re = 3.1 l0.
 
-A scene's default dt is the smallest of them (`default_dt`); `check_time_step` refuses a dt
+A scene's default dt is the smaller of the two (`default_dt`); `check_time_step` refuses a dt
 past either before a run starts, naming the limit and the fix.
 """
 
@@ -19,24 +16,19 @@ import numpy as np
 
 from jaxmps.config import Config
 from jaxmps.state import Params
-from jaxmps.viscosity import hyperviscosity
 
 
-def default_dt(config: Config, u_ref: float, nu: float, nu4: float = 0.0) -> float:
-    """dt = min(C l0 / u_ref, 0.1 l0^2 / nu, lambda0^2 / (64 nu4)), C = config.courant_limit."""
+def default_dt(config: Config, u_ref: float, nu: float) -> float:
+    """dt = min(C l0 / u_ref, 0.1 l0^2 / nu) with C = config.courant_limit."""
     dt = config.courant_limit * config.l0 / u_ref
-    return min(dt, viscous_dt_limit(config, nu), hyperviscous_dt_limit(config, nu4))
+    if nu > 0:
+        dt = min(dt, viscous_dt_limit(config, nu))
+    return dt
 
 
 def viscous_dt_limit(config: Config, nu: float) -> float:
     """Explicit viscosity is stable for dt <= 0.1 l0^2 / nu (MPS Laplacian, re = 3.1 l0)."""
     return 0.1 * config.l0**2 / nu if nu > 0 else math.inf
-
-
-def hyperviscous_dt_limit(config: Config, nu4: float) -> float:
-    """Explicit hyperviscosity -nu4 L^2 u is stable for dt <= lambda0^2 / (32 nu4)
-    (Gershgorin); half of that."""
-    return config.lambda0**2 / (64 * nu4) if nu4 > 0 else math.inf
 
 
 def check_time_step(config: Config, params: Params, u_ref: float) -> None:
@@ -60,12 +52,3 @@ def check_time_step(config: Config, params: Params, u_ref: float) -> None:
             f"dt = {dt:.3g} s exceeds the explicit viscosity limit 0.1 l0^2/nu = {limit:.3g} s; "
             "reduce dt or nu"
         )
-    if config.hyperviscosity:
-        nu4 = float(hyperviscosity(config, params.hyperviscosity_coefficient, params.gravity))
-        limit = hyperviscous_dt_limit(config, nu4)
-        if dt > limit:
-            raise ValueError(
-                f"dt = {dt:.3g} s exceeds the explicit hyperviscosity limit lambda0^2/(64 nu4) = "
-                f"{limit:.3g} s (nu4 = {nu4:.3g} m^4/s); reduce dt or "
-                "hyperviscosity_coefficient"
-            )

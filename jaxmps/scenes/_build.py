@@ -12,7 +12,6 @@ from jaxmps import boundary, capacities, precision, probes
 from jaxmps.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray
 from jaxmps.state import Params, State, make_params
 from jaxmps.timestep import default_dt
-from jaxmps.viscosity import hyperviscosity
 
 
 @dataclass
@@ -141,13 +140,8 @@ def assemble_scene(
     p = dict(params or {})
     nu = p.get("nu", 1.0e-6)
     check_motion(p.get("motion"))
-    nu4 = 0.0
-    if config.hyperviscosity:
-        nu4 = hyperviscosity(
-            config, p.get("hyperviscosity_coefficient", 0.0), p.get("gravity", (0.0, -9.81))
-        )
     if dt is None:
-        dt = default_dt(config, u_ref, nu, nu4)
+        dt = default_dt(config, u_ref, nu)
     p.setdefault("dt_ref", default_dt(config, u_ref, nu))
     p_obj = make_params(dt, dtype=config.dtype, **p)
     n = config.n_total
