@@ -102,6 +102,22 @@ def open_result(path: str | os.PathLike, mode: str = "r") -> h5py.File:
     return f
 
 
+def _dataset(group: h5py.Group, name: str, **kwargs) -> h5py.Dataset:
+    """A dataset with a Fletcher-32 checksum on every chunk (HDF5 verifies it on each read,
+    so a corrupted file is an error, not wrong numbers); scalars, which HDF5 cannot chunk,
+    go without."""
+    shape = np.shape(kwargs["data"]) if "data" in kwargs else kwargs["shape"]
+    return group.create_dataset(name, fletcher32=len(shape) > 0, **kwargs)
+
+
+def _corrupted(path: str | os.PathLike, exc: OSError) -> ResultFileError:
+    return ResultFileError(
+        f"{os.fspath(path)} is corrupted: HDF5 could not read a dataset ({exc}); a failed "
+        "Fletcher-32 checksum means the bytes on disk changed after they were written. "
+        "Run the case again or restore the file from a copy"
+    )
+
+
 class ResultExistsError(FileExistsError):
     """A run would write over a result file that holds another run."""
 
@@ -160,13 +176,14 @@ class Writer:
             f.attrs["t_end"] = float(t_end)
         if save_every is not None:
             f.attrs["save_every"] = int(save_every)
-        f.create_dataset("particles/kind", data=scene.kinds)
+        _dataset(f, "particles/kind", data=scene.kinds)
         n = scene.config.n_total
         dtype = scene.config.dtype
-        f.create_dataset("frames/time", shape=(0,), maxshape=(None,), dtype=dtype)
-        f.create_dataset("frames/step", shape=(0,), maxshape=(None,), dtype=np.int64)
+        _dataset(f, "frames/time", shape=(0,), maxshape=(None,), dtype=dtype)
+        _dataset(f, "frames/step", shape=(0,), maxshape=(None,), dtype=np.int64)
         for name, tail in (("position", (n, 2)), ("velocity", (n, 2)), ("pressure", (n,))):
-            f.create_dataset(
+            _dataset(
+                f,
                 f"frames/{name}",
                 shape=(0, *tail),
                 maxshape=(None, *tail),
@@ -226,13 +243,20 @@ class Writer:
             if name in slot:
                 slot[name][...] = value
             else:
-                slot.create_dataset(name, data=value)
+                _dataset(slot, name, data=value)
         for name in [k for k in slot if int(k) >= len(leaves)]:
             del slot[name]
         slot.attrs["frame"] = frame
         f.flush()
 
     def restart(self) -> dict:
+        """`_restart`, with a dataset that fails its checksum reported as a ResultFileError."""
+        try:
+            return self._restart()
+        except OSError as exc:
+            raise _corrupted(self.path, exc) from None
+
+    def _restart(self) -> dict:
         """Truncate the file to its last complete frame and return what a restart needs:
         frames (time, step, position, velocity, pressure arrays), diagnostics and probe values
         up to that frame's step, the carry stored with it (leaves, None if the file has none),
@@ -278,7 +302,7 @@ class Writer:
         for name, values in diag.items():
             values = np.asarray(values)
             if name not in g:
-                g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=values.dtype)
+                _dataset(g, name, shape=(0,), maxshape=(None,), dtype=values.dtype)
             ds = g[name]
             k = ds.shape[0]
             ds.resize(k + len(values), axis=0)
@@ -291,7 +315,7 @@ class Writer:
             for key, data in (("time", time), ("value", values[:, k])):
                 path = f"probes/{name}/{key}"
                 if path not in self.file:
-                    self.file.create_dataset(path, shape=(0,), maxshape=(None,), dtype=data.dtype)
+                    _dataset(self.file, path, shape=(0,), maxshape=(None,), dtype=data.dtype)
                 ds = self.file[path]
                 n = ds.shape[0]
                 ds.resize(n + len(data), axis=0)
@@ -399,6 +423,10 @@ def load(path: str | os.PathLike):
         return _load(path)
     except KeyError as exc:
         raise ResultFileError(f"{os.fspath(path)} is an incomplete jaxmps result ({exc})") from None
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise _corrupted(path, exc) from None
 
 
 def _load(path: str | os.PathLike):

@@ -150,6 +150,29 @@ def test_unreadable_result_files_are_explained_not_tracebacks(tank, tmp_path, ca
     assert cli.main(["run", "--resume", str(tmp_path)]) == 1
 
 
+def test_a_corrupted_frame_fails_its_checksum_instead_of_giving_wrong_numbers(
+    tank, tmp_path, capsys
+):
+    jaxmps.simulate(tank, 0.02, out=tmp_path, progress=False)
+    path = tmp_path / "result.h5"
+    assert np.all(np.isfinite(io.load(path).pressures))
+    with h5py.File(path, "r") as f:
+        ds = f["frames/pressure"]
+        assert ds.fletcher32 and f["frames/position"].fletcher32
+        assert f["diagnostics/cg_iterations"].fletcher32
+        chunk = ds.id.get_chunk_info(1)  # the second frame's bytes in the file
+    raw = bytearray(path.read_bytes())
+    middle = chunk.byte_offset + chunk.size // 2
+    raw[middle : middle + 8] = bytes(b ^ 0xFF for b in raw[middle : middle + 8])
+    path.write_bytes(bytes(raw))
+    with pytest.raises(io.ResultFileError, match="corrupted"):
+        io.load(path)
+    assert cli.main(["plot", str(path)]) == 1
+    assert "Fletcher-32" in capsys.readouterr().err
+    with pytest.raises(io.ResultFileError, match="corrupted"):
+        io.Writer.reopen(path).restart()
+
+
 def test_a_case_file_that_is_not_utf8_is_named(tmp_path):
     path = tmp_path / "latin.toml"
     path.write_bytes(b'method = "sun"\n# caf\xe9\n[scene]\nname = "hydrostatic"\n')
