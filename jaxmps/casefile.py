@@ -42,6 +42,7 @@ import dataclasses
 import inspect
 import math
 import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 
@@ -573,17 +574,38 @@ def write_case(case: Case, path: str | os.PathLike) -> str:
 
 
 # ----------------------------------------------------------------------------- data
+RECORD_LIMIT = 64 * 2**20  # bytes: a measured record larger than this is refused
+
+
 def load_record(path: str) -> np.ndarray:
     """A measured record (M, 2+): CSV with '#' comments and an optional header line, or
-    whitespace-separated columns (.dat)."""
+    whitespace-separated columns (.dat). A path that is not a regular file or holds more than
+    RECORD_LIMIT bytes is refused before it is read, and a line that is not numbers is named
+    by its number, never by its content (a record may be any file the case names)."""
+    info = os.stat(path)
+    if not stat.S_ISREG(info.st_mode):
+        raise ValueError("it is not a regular file")
+    if info.st_size > RECORD_LIMIT:
+        raise ValueError(
+            f"it holds {info.st_size / 2**20:.0f} MiB, more than a record's "
+            f"{RECORD_LIMIT / 2**20:.0f} MiB"
+        )
     with open(path, encoding="utf-8") as f:
-        lines = [ln for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
-    delimiter = "," if lines and "," in lines[0] else None
-    try:
-        float((lines[0].split(delimiter) if lines else ["x"])[0])
-    except ValueError:
-        lines = lines[1:]  # a header
-    return np.loadtxt(lines, delimiter=delimiter, ndmin=2)
+        lines = [
+            (k, ln) for k, ln in enumerate(f, 1) if ln.strip() and not ln.lstrip().startswith("#")
+        ]
+    delimiter = "," if lines and "," in lines[0][1] else None
+    rows = []
+    for i, (number, line) in enumerate(lines):
+        try:
+            rows.append([float(v) for v in line.split(delimiter)])
+        except ValueError:
+            if i == 0:
+                continue  # a header
+            raise ValueError(f"line {number} is not columns of numbers") from None
+    if len({len(r) for r in rows}) > 1:
+        raise ValueError("its lines have different numbers of columns")
+    return np.array(rows, dtype=float).reshape(len(rows), len(rows[0]) if rows else 0)
 
 
 def experiment_references(case: Case) -> tuple[dict, list[str]]:
@@ -598,7 +620,10 @@ def experiment_references(case: Case) -> tuple[dict, list[str]]:
         path = case.experiment_path(e)
         try:
             data = load_record(path)
-        except (OSError, ValueError, UnicodeDecodeError) as exc:
+        except UnicodeDecodeError:
+            problems.append(f"experiment file {path!r} skipped: it is not UTF-8 text")
+            continue
+        except (OSError, ValueError) as exc:
             problems.append(f"experiment file {path!r} skipped: {exc}")
             continue
         if data.shape[0] == 0 or data.shape[1] < 2:

@@ -531,7 +531,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.no_cache:  # also a cache JAX_COMPILATION_CACHE_DIR would name
             compile_cache.disable()
         else:
-            args.cache_dir = compile_cache.enable(args.cache_dir)
+            try:
+                args.cache_dir = compile_cache.enable(args.cache_dir)
+            except compile_cache.CacheError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 1
             args.cache_counts = compile_cache.statistics()
     from jaxmps import io
 

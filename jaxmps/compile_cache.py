@@ -13,7 +13,8 @@ The CLI enables it by default (`jaxmps run --no-cache` to switch it off, `--cach
 or JAXMPS_CACHE_DIR to move it); from Python call `jaxmps.compile_cache.enable()` before the
 first compile. The directory grows by ~0.3-1 MB per distinct program and is never pruned;
 delete it to reclaim the space. It is trusted input (JAX: whoever can write to it can run
-code in your process), so keep it private, as the default under the user's cache is.
+code in your process): `enable` creates it private (mode 0700) and refuses a directory that
+another user owns or that others may write to.
 """
 
 from __future__ import annotations
@@ -34,6 +35,30 @@ _WRITE = "/jax/compilation_cache/cache_misses"  # recorded when an entry is writ
 _SAVED = "/jax/compilation_cache/compile_time_saved_sec"
 _counts = {"hits": 0, "writes": 0, "saved_s": 0.0}
 _listening = False
+
+
+class CacheError(ValueError):
+    """A compile-cache directory that is not private to the user."""
+
+
+def _private(path: Path) -> Path:
+    """`path`, created with mode 0700 if missing; refused (CacheError) if another user owns
+    it or group or others may write to it: a program loaded from it runs in this process."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    info = path.stat()
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        raise CacheError(
+            f"the compile cache {path} belongs to another user; whoever can write to it can run "
+            "code in this process: use a directory of your own (--cache-dir, JAXMPS_CACHE_DIR) "
+            "or --no-cache"
+        )
+    if info.st_mode & 0o022:
+        raise CacheError(
+            f"the compile cache {path} may be written by others (mode {info.st_mode & 0o777:o}); "
+            f"whoever can write to it can run code in this process: chmod 700 {path}, use "
+            "another directory (--cache-dir, JAXMPS_CACHE_DIR) or --no-cache"
+        )
+    return path
 
 
 def default_directory() -> Path:
@@ -60,15 +85,15 @@ def enable(directory: str | os.PathLike | None = None) -> Path:
     """Turn on JAX's persistent compilation cache in `directory` (default_directory() if None)
     and return the directory in use. A directory already configured for JAX (the
     JAX_COMPILATION_CACHE_DIR variable, or jax.config) is kept when `directory` is None.
-    Takes effect for every program compiled after the call, in this process."""
+    Takes effect for every program compiled after the call, in this process. The directory
+    must be private to the user (created so if missing; CacheError otherwise)."""
     global _listening
     current = jax.config.jax_compilation_cache_dir
     if directory is None and current:
-        path = Path(current)
+        path = _private(Path(current))
     else:
         path = Path(directory).expanduser() if directory is not None else default_directory()
-        path.mkdir(parents=True, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", str(path))
+        jax.config.update("jax_compilation_cache_dir", str(_private(path)))
     if jax.config.jax_persistent_cache_min_compile_time_secs == 1.0:  # JAX's default
         jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     if not _listening:

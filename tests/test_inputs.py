@@ -216,6 +216,26 @@ def test_a_one_column_record_is_skipped_with_a_warning_and_the_summary_written(t
     assert (out / "summary.json").exists() and (out / "probes.png").exists()
 
 
+def test_records_are_never_echoed_and_devices_or_huge_files_not_read(tmp_path, monkeypatch):
+    (tmp_path / "secret.txt").write_text("0,1\nroot:x:0:0:hunter2\n")
+    (tmp_path / "big.csv").write_text("0,1\n" * 1000)
+    (tmp_path / "ok.csv").write_text("t,p\n0,1\n0.5,2\n")
+    entries = "".join(
+        f'[[experiment]]\nfile = "{name}"\nprobe = "p{k}"\n'
+        for k, name in enumerate(["secret.txt", "/dev/zero", "big.csv", "ok.csv"])
+    )
+    (tmp_path / "case.toml").write_text(f'[scene]\nname = "hydrostatic"\n{entries}')
+    case = casefile.load_case(tmp_path / "case.toml")
+    monkeypatch.setattr(casefile, "RECORD_LIMIT", 2000)
+    refs, problems = casefile.experiment_references(case)
+    assert list(refs) == ["p3"]
+    np.testing.assert_array_equal(refs["p3"][1], [1.0, 2.0])
+    text = "\n".join(problems)
+    assert "line 2 is not columns of numbers" in text and "hunter2" not in text
+    assert "not a regular file" in text
+    assert "more than a record's" in text
+
+
 def test_save_interval_in_seconds_gives_the_frames_of_the_same_steps(tank):
     dt = float(tank.params.dt)
     by_steps = jaxmps.simulate(tank, 0.05, save_every=4, progress=False)
@@ -236,3 +256,18 @@ def test_save_interval_in_seconds_gives_the_frames_of_the_same_steps(tank):
 def test_ambiguous_output_intervals_are_refused(tank, kwargs, error, words):
     with pytest.raises(error, match=words):
         jaxmps.simulate(tank, 0.05, progress=False, **kwargs)
+
+
+def test_the_compile_cache_is_created_private_and_a_shared_one_refused(tmp_path, capsys):
+    new = tmp_path / "fresh" / "xla"
+    code = f"from jaxmps import compile_cache; compile_cache.enable({str(new)!r})"
+    subprocess.run([sys.executable, "-c", code], check=True)
+    assert new.stat().st_mode & 0o777 == 0o700
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    args = ["run", "hydrostatic", "--l0", "0.05", "--t-end", "0.01", "--quiet"]
+    assert cli.main([*args, "--out", str(tmp_path / "r"), "--cache-dir", str(shared)]) == 1
+    err = capsys.readouterr().err
+    assert "may be written by others (mode 777)" in err and f"chmod 700 {shared}" in err
+    assert not (tmp_path / "r").exists()  # refused before anything was written
