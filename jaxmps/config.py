@@ -105,6 +105,10 @@ class Config:
             missing neighbours, pressure.ghost_weight). The row stays symmetric and
             diagonally dominant (SPD). Its source loses the density term (the deficit of n
             there is the truncated support), and its gradient takes p^_i = 0 (the air).
+        escape_limit: the fraction of the fluid that may leave the cell grid before the run
+            stops (0.01). A fluid particle that leaves it (a splash over the walls) is parked
+            where it left: no neighbours, zero velocity, no part in any sum; the count is the
+            `escaped` diagnostic. 0 stops at the first one.
         collision: the classic pairwise collision safeguard on/off.
         collision_distance: in units of l0; approaching pairs closer than this collide (0.5).
         collision_restitution: coefficient of restitution e of that collision (0.2).
@@ -180,6 +184,7 @@ class Config:
     surface_beta: float = 0.97
     clip_negative_pressure: bool = True
     free_surface: str = "particle"
+    escape_limit: float = 0.01
     collision: bool = True
     collision_distance: float = 0.5
     collision_restitution: float = 0.2
@@ -242,6 +247,8 @@ class Config:
             problems.append(f"cg_tol must lie in (0, 1) or be None, got {self.cg_tol}")
         if self.cg_maxiter < 1:
             problems.append(f"cg_maxiter must be >= 1, got {self.cg_maxiter}")
+        if not 0 <= self.escape_limit < 1:
+            problems.append(f"escape_limit must lie in [0, 1) (a fraction): {self.escape_limit}")
         if not 0 < self.surface_beta < 1:
             problems.append(f"surface_beta must lie in (0, 1), got {self.surface_beta}")
         if self.dtype not in ("float64", "float32"):

@@ -15,7 +15,7 @@ import enum
 class Flag(enum.IntFlag):
     CELL_OVERFLOW = 1  # a row range of the search stencil held more than row_capacity
     NEIGHBOR_OVERFLOW = 2  # a particle had more than max_neighbors neighbours
-    OUT_OF_DOMAIN = 4  # a particle left the cell grid
+    OUT_OF_DOMAIN = 4  # more fluid than Config.escape_limit (or a wall particle) left the grid
     NONFINITE = 8  # NaN or inf in a position, velocity or pressure
     SKIN_EXCEEDED = 16  # a particle moved more than skin/2 before the table was refreshed
     CG_NOT_CONVERGED = 32  # the PPE residual stayed above 10 x its tolerance
@@ -29,7 +29,7 @@ FATAL = Flag.OUT_OF_DOMAIN | Flag.NONFINITE | Flag.SKIN_EXCEEDED
 DESCRIPTION = {
     Flag.CELL_OVERFLOW: "cell row capacity overflow",
     Flag.NEIGHBOR_OVERFLOW: "neighbour capacity (K) overflow",
-    Flag.OUT_OF_DOMAIN: "a particle left the domain",
+    Flag.OUT_OF_DOMAIN: "more particles left the domain than escape_limit allows",
     Flag.NONFINITE: "non-finite (NaN/inf) position, velocity or pressure",
     Flag.SKIN_EXCEEDED: "a particle moved more than skin/2 within one step",
     Flag.CG_NOT_CONVERGED: "the pressure solve did not reach its tolerance",
@@ -38,8 +38,9 @@ DESCRIPTION = {
 }
 
 ADVICE = {
-    Flag.OUT_OF_DOMAIN: "a particle escaped the tank: reduce dt, enable collisions, or raise "
-    "the tank walls / domain headroom",
+    Flag.OUT_OF_DOMAIN: "the fluid escapes the tank: reduce dt, enable collisions, raise the "
+    "tank walls / domain headroom, or raise escape_limit (the fraction of the fluid that may "
+    "leave and be parked)",
     Flag.NONFINITE: "the solution blew up: reduce dt, use gamma < 1, or enable collisions",
     Flag.SKIN_EXCEEDED: "reduce dt (or raise Config.skin) so that u_max dt < skin l0 / 2",
 }

@@ -99,6 +99,14 @@ def cell_coordinates(config: Config, position: jnp.ndarray) -> tuple[jnp.ndarray
     return cell, outside
 
 
+def escaped_too_many(config: Config, outside: jnp.ndarray) -> jnp.ndarray:
+    """Whether the particles outside the grid stop the run: a wall or dummy particle, or more
+    fluid particles than Config.escape_limit of the fluid (fewer are parked: step.py)."""
+    limit = int(config.escape_limit * config.n_fluid)
+    fluid = jnp.sum(outside[: config.n_fluid], dtype=jnp.int32)
+    return (fluid > limit) | jnp.any(outside[config.n_fluid :])
+
+
 def build(
     config: Config, position: jnp.ndarray, actual: jnp.ndarray | None = None
 ) -> tuple[NeighborTable, SearchStats]:
@@ -117,10 +125,17 @@ def build(
     if actual is not None:
         outside = cell_coordinates(config, actual)[1]
     cid = cell[:, 1] * ncx + cell[:, 0]
-    order = jnp.argsort(cid).astype(jnp.int32)
+    # an escaped fluid particle (outside the grid: `parked`) is sorted after every cell and
+    # counted in none, so that no cell's slice holds it, and its own row stays empty
+    parked = outside.at[config.n_fluid :].set(False)
+    order = jnp.argsort(jnp.where(parked, n_cells, cid)).astype(jnp.int32)
     # cell_start[c] = first sorted slot of cell c; cell_start[n_cells] = N (from the counts,
     # cheaper than a searchsorted of every cell)
-    counts = jnp.zeros((n_cells,), jnp.int32).at[cid].add(1, mode=fusion.IN_BOUNDS)
+    counts = (
+        jnp.zeros((n_cells,), jnp.int32)
+        .at[cid]
+        .add(jnp.where(parked, 0, 1).astype(jnp.int32), mode=fusion.IN_BOUNDS)
+    )
     cell_start = jnp.concatenate([jnp.zeros((1,), jnp.int32), jnp.cumsum(counts, dtype=jnp.int32)])
     pad = max(caps)
     padded_order = jnp.concatenate([order, jnp.zeros((pad,), jnp.int32)])
@@ -131,8 +146,9 @@ def build(
         for k in range(2)
     ]
 
-    def rows_of(i, ci):
-        """Neighbours of particle i (cell coordinates ci) -> (index (K,), mask, count, max_row)."""
+    def rows_of(i, ci, alone):
+        """Neighbours of particle i (cell coordinates ci; none when `alone`) -> (index (K,),
+        mask, count, max_row)."""
         xi = position[i]
         cx, cy = ci[0], ci[1]
         cand, cand_x, cand_y, valid, need, overflow = [], [], [], [], [], []
@@ -158,7 +174,7 @@ def build(
         rx = jnp.concatenate(cand_x) - xi[0]
         ry = jnp.concatenate(cand_y) - xi[1]
         dist2 = rx * rx + ry * ry
-        hit = valid & (dist2 < r2) & (cand != i)
+        hit = valid & (dist2 < r2) & (cand != i) & ~alone
         count = jnp.sum(hit, dtype=jnp.int32)
         column = compact_columns(hit[None, :], k_max)[:, 0]  # gathers, not a scatter
         mask = column < hit.shape[0]
@@ -174,7 +190,7 @@ def build(
     ids = jnp.minimum(jnp.arange(blocks * batch, dtype=jnp.int32), n - 1)
     index, mask, count, row_need, row_overflow = jax.tree_util.tree_map(
         lambda a: a[:n],
-        jax.lax.map(lambda a: rows_of(*a), (ids, cell[ids]), batch_size=batch),
+        jax.lax.map(lambda a: rows_of(*a), (ids, cell[ids], parked[ids]), batch_size=batch),
     )
     max_count = jnp.max(count)
     max_row = jnp.max(row_need)
@@ -183,7 +199,7 @@ def build(
     flags = (
         jnp.where(jnp.any(row_overflow), Flag.CELL_OVERFLOW, 0)
         | jnp.where(max_count > k_max, Flag.NEIGHBOR_OVERFLOW, 0)
-        | jnp.where(jnp.any(outside), Flag.OUT_OF_DOMAIN, 0)
+        | jnp.where(escaped_too_many(config, outside), Flag.OUT_OF_DOMAIN, 0)
         | jnp.where(max_near > config.near_columns, Flag.NEAR_OVERFLOW, 0)
     ).astype(jnp.int32)
     table = NeighborTable(index, mask, count, near_index, near_mask)

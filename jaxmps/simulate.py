@@ -331,6 +331,7 @@ def _summary(scene, config, params, record, diagnostics, timing, regrows) -> dic
         if diagnostics
         else float("nan"),
         "regrows": regrows,
+        "escaped_particles": int(diagnostics["escaped"][-1]) if diagnostics else 0,
         **config.capacities(),
     }
 

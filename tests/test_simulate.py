@@ -41,13 +41,37 @@ def test_capacity_overflow_regrows_and_gives_the_same_answer(tmp_path):
     assert io.load(tmp_path / "result.h5").status == "complete"
 
 
-def test_escaping_particle_stops_the_run_and_keeps_frames(tmp_path):
-    s = scenes.dam_break(l0=0.146 / 8)
+def _shot_up(escape_limit: float):
+    """The dam break with its top surface particle shot out of the domain at 6 m/s."""
+    s = scenes.dam_break(l0=0.146 / 8, escape_limit=escape_limit)
     top = int(np.argmax(np.asarray(s.state.position[: s.config.n_fluid, 1])))
-    vel = s.state.velocity.at[top].set(jnp.array([0.0, 6.0]))  # a surface particle shot up
-    bad = scenes.Scene(s.name, s.config, s.params, s.state.replace(velocity=vel), s.kinds, s.meta)
+    vel = s.state.velocity.at[top].set(jnp.array([0.0, 6.0]))
+    shot = scenes.Scene(s.name, s.config, s.params, s.state.replace(velocity=vel), s.kinds, s.meta)
+    return shot, top
+
+
+def test_a_splash_that_leaves_the_domain_is_parked_and_counted(tmp_path):
+    shot, top = _shot_up(0.01)
+    with pytest.warns(UserWarning, match="Courant"):
+        r = jaxmps.simulate(shot, 0.4, progress=False, save_every=20, out=tmp_path)
+    assert r.status == "complete" and r.summary["escaped_particles"] == 1
+    escaped = r.diagnostics["escaped"]
+    assert escaped[0] == 0 and escaped[-1] == 1 and np.all(np.diff(escaped) >= 0)
+    out = int(np.argmax(escaped))  # the first step after which it is outside
+    hi = shot.config.domain_hi[1]
+    parked = r.positions[:, top, 1] > hi
+    assert parked[-1] and np.all(r.velocities[parked, top] == 0.0)
+    assert np.all(r.positions[parked, top] == r.positions[-1, top])  # where it left
+    assert np.all(np.isfinite(r.pressures)) and out > 0
+    # the rest of the fluid stays in the tank
+    others = np.arange(shot.config.n_fluid) != top
+    assert np.all(r.positions[-1, : shot.config.n_fluid, 1][others] < hi)
+
+
+def test_more_escaped_fluid_than_the_limit_stops_the_run_and_keeps_frames(tmp_path):
+    bad, _ = _shot_up(0.0)
     with (
-        pytest.raises(jaxmps.SimulationError, match="left the domain"),
+        pytest.raises(jaxmps.SimulationError, match="more particles left the domain"),
         pytest.warns(UserWarning, match="Courant"),
     ):
         jaxmps.simulate(bad, 0.4, progress=False, save_every=20, out=tmp_path)
