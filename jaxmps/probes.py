@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmps import neighbors
 from jaxmps.config import Config
 
 
@@ -94,6 +95,7 @@ def measure(config: Config, position: jnp.ndarray, pressure: jnp.ndarray) -> jnp
     nf = config.n_fluid
     x = position[:nf]
     p = pressure[:nf]
+    parked = neighbors.cell_coordinates(config, x)[1]
     values = []
     for probe in config.probes:
         if isinstance(probe, PressureProbe):
@@ -104,6 +106,7 @@ def measure(config: Config, position: jnp.ndarray, pressure: jnp.ndarray) -> jnp
             values.append(jnp.where(total > 0, jnp.sum(w * p) / safe, 0.0))
         else:
             tent = jnp.maximum(0.0, 1.0 - jnp.abs(x[:, 0] - probe.x) / probe.width)
+            tent = jnp.where(parked, 0.0, tent)  # a parked splash is no longer water here
             values.append(jnp.sum(tent) * config.l0**2 / probe.norm)
     if not values:
         return jnp.zeros((0,), position.dtype)
