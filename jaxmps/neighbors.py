@@ -131,11 +131,8 @@ def build(
     order = jnp.argsort(jnp.where(parked, n_cells, cid)).astype(jnp.int32)
     # cell_start[c] = first sorted slot of cell c; cell_start[n_cells] = N (from the counts,
     # cheaper than a searchsorted of every cell)
-    counts = (
-        jnp.zeros((n_cells,), jnp.int32)
-        .at[cid]
-        .add(jnp.where(parked, 0, 1).astype(jnp.int32), mode=fusion.IN_BOUNDS)
-    )
+    one = jnp.where(parked, jnp.int32(0), jnp.int32(1))
+    counts = jnp.zeros((n_cells,), jnp.int32).at[cid].add(one, mode=fusion.IN_BOUNDS)
     cell_start = jnp.concatenate([jnp.zeros((1,), jnp.int32), jnp.cumsum(counts, dtype=jnp.int32)])
     pad = max(caps)
     padded_order = jnp.concatenate([order, jnp.zeros((pad,), jnp.int32)])
