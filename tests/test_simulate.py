@@ -53,7 +53,7 @@ def _shot_up(escape_limit: float):
 def test_a_splash_that_leaves_the_domain_is_parked_and_counted(tmp_path):
     shot, top = _shot_up(0.01)
     with pytest.warns(UserWarning, match="Courant"):
-        r = jaxmps.simulate(shot, 0.4, progress=False, save_every=20, out=tmp_path)
+        r = jaxmps.simulate(shot, 0.2, progress=False, save_every=20, out=tmp_path)
     assert r.status == "complete" and r.summary["escaped_particles"] == 1
     escaped = r.diagnostics["escaped"]
     assert escaped[0] == 0 and escaped[-1] == 1 and np.all(np.diff(escaped) >= 0)
