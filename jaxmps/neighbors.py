@@ -99,6 +99,12 @@ def cell_coordinates(config: Config, position: jnp.ndarray) -> tuple[jnp.ndarray
     return cell, outside
 
 
+def parked(config: Config, position: jnp.ndarray) -> jnp.ndarray:
+    """(n_fluid,) the fluid particles outside the cell grid: escaped, and parked where they
+    left (no neighbours, at rest, in no sum; step.py, Config.escape_limit)."""
+    return cell_coordinates(config, position[: config.n_fluid])[1]
+
+
 def escaped_too_many(config: Config, outside: jnp.ndarray) -> jnp.ndarray:
     """Whether the particles outside the grid stop the run: a wall or dummy particle, or more
     fluid particles than Config.escape_limit of the fluid (fewer are parked: step.py)."""

@@ -95,7 +95,7 @@ def measure(config: Config, position: jnp.ndarray, pressure: jnp.ndarray) -> jnp
     nf = config.n_fluid
     x = position[:nf]
     p = pressure[:nf]
-    parked = neighbors.cell_coordinates(config, x)[1]
+    parked = neighbors.parked(config, position)
     values = []
     for probe in config.probes:
         if isinstance(probe, PressureProbe):

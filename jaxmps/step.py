@@ -129,17 +129,12 @@ class _Search(NamedTuple):
     rebuilt: jnp.ndarray
 
 
-def _escaped(config: Config, x: jnp.ndarray) -> jnp.ndarray:
-    """(n_fluid,) the fluid particles outside the cell grid: parked (Config.escape_limit)."""
-    return neighbors.cell_coordinates(config, x[: config.n_fluid])[1]
-
-
 def _max_shift(config: Config, x: jnp.ndarray, ref: jnp.ndarray) -> jnp.ndarray:
     """max_i |x_i - ref_i| / l0 over the fluid in the grid, as the root of the largest square
     (one sqrt, not one per particle; the same value, sqrt being monotone). A parked particle
     has no neighbours to keep exact."""
     nf = config.n_fluid
-    d = jnp.where(_escaped(config, x)[:, None], 0.0, x[:nf] - ref[:nf])
+    d = jnp.where(neighbors.parked(config, x)[:, None], 0.0, x[:nf] - ref[:nf])
     return jnp.sqrt(jnp.max(operators.dot(d, d))) / config.l0
 
 
@@ -292,7 +287,7 @@ def advance(
     dt = params.dt
     x0, u0 = state.position, state.velocity
     # a fluid particle that left the grid stays where it left, at rest, without neighbours
-    parked = _escaped(config, x0)
+    parked = neighbors.parked(config, x0)
     u0 = u0.at[:nf].set(jnp.where(parked[:, None], 0.0, u0[:nf]))
 
     # 1. neighbours
@@ -443,7 +438,7 @@ def advance(
         preconditioner_built=jnp.asarray(config.multigrid & (solver.age == 1), jnp.int32),
         max_displacement=displacement,
         flags=flags,
-        escaped=jnp.sum(_escaped(config, position), dtype=jnp.int32),
+        escaped=jnp.sum(neighbors.parked(config, position), dtype=jnp.int32),
         probes=_measure_probes(config, new_state),
     )
     return new_state, search, solver, diag
