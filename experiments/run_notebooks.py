@@ -1,7 +1,7 @@
 """Execute the notebooks with a Jupyter kernel and store them with their outputs (plots), so
 that they read on a code host without running them.
 
-    python experiments/run_notebooks.py [notebooks/explore.ipynb ...]
+    python -m experiments.run_notebooks [notebooks/explore.ipynb ...]
 """
 
 from __future__ import annotations

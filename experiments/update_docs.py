@@ -1,12 +1,12 @@
-"""Refresh the result tables in README.md and docs/*.md from experiments/results/*.md.
+"""Refresh the result tables in README.md and docs/*.md from experiments/*/results/*.md.
 
 A table is marked in a page by
     <!-- table: NAME -->
     ...
     <!-- /table -->
-and replaced by the contents of experiments/results/NAME.md.
+and replaced by the contents of experiments/validation/results/NAME.md (or benchmarks/).
 
-    python experiments/update_docs.py
+    python -m experiments.update_docs
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ MARKED = re.compile(r"<!-- table: (\S+) -->.*?<!-- /table -->", flags=re.S)
 
 def fill(match: re.Match) -> str:
     name = match.group(1)
-    path = os.path.join(HERE, "results", f"{name}.md")
-    if os.path.exists(path):
-        with open(path, encoding="utf-8") as f:
+    paths = glob.glob(os.path.join(HERE, "*", "results", f"{name}.md"))
+    if paths:
+        with open(paths[0], encoding="utf-8") as f:
             body = f.read().strip()
     else:
         body = f"(run the experiment: {name})"

@@ -37,7 +37,9 @@ def _scene_help() -> str:
     lines.append("  sloshing also: amplitude, period, ramp (of a sway; default A = 0.005 L at T1)")
     lines.append("  any scene: " + ", ".join(sorted((CONFIG_KEYS - {"probes"}) | set(PARAM_KEYS))))
     lines.append("")
-    lines.append("case files: jaxmps run CASE.toml (experiments/cases/, docs/case-files.md);")
+    lines.append(
+        "case files: jaxmps run CASE.toml (experiments/validation/cases/, docs/case-files.md);"
+    )
     lines.append("restart: jaxmps run --resume DIR continues an interrupted run in DIR")
     return "\n".join(lines)
 

@@ -59,7 +59,7 @@ def run_checkpointed(
     backpropagation): the gradient then holds only the effect of the parameters within each
     chunk. Not the exact gradient, but a bounded one where the exact gradient of a long
     rollout is swamped by the exponential growth of particle-scale perturbations
-    (experiments/gradient_length.py)."""
+    (experiments/validation/gradient_length.py)."""
     if n_steps % chunk:
         raise ValueError(f"n_steps = {n_steps} is not a multiple of checkpoint = {chunk}")
 

@@ -20,7 +20,7 @@ x_t need not be where the particles are: a search looks ahead along the velociti
 search not at all); `step` alone searches at x^n. Only fluid particles move; wall and dummy
 particles stay where the scene put them. Each stage runs under a `jax.named_scope` (search,
 explicit, collision, star_pairs, source, neumann, assemble, solve, correction, shifting), so
-that a profile can be read by stage (experiments/profile_step.py --by scope).
+that a profile can be read by stage (experiments/benchmarks/profile_step.py --by scope).
 """
 
 from __future__ import annotations

@@ -9,7 +9,9 @@ import pytest
 from jaxmps import casefile, cli, io
 from jaxmps.casefile import CaseError
 
-CASES = sorted((pathlib.Path(__file__).parents[1] / "experiments" / "cases").glob("*.toml"))
+CASES = sorted(
+    (pathlib.Path(__file__).parents[1] / "experiments" / "validation" / "cases").glob("*.toml")
+)
 
 
 def test_validation_cases_are_shipped():

@@ -1,6 +1,6 @@
 """The notebooks run in a real Jupyter kernel (nbclient), top to bottom, at their own small
 sizes, and draw their figures; and they are stored executed, with those figures, so that they
-read on a code host without running (`python experiments/run_notebooks.py` refreshes them)."""
+read on a code host without running (`python -m experiments.run_notebooks` refreshes them)."""
 
 import pathlib
 

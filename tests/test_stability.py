@@ -1,4 +1,5 @@
-"""Short versions of the stability suite (experiments/stability.py): extreme but legal cases
+"""Short versions of the stability suite (experiments/validation/stability.py): extreme but legal
+cases
 run clean, and illegal ones are refused with the limit named."""
 
 import numpy as np
