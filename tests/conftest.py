@@ -15,7 +15,7 @@ if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
 # the program, the XLA flags above, the jax version and the machine; what runs is the
 # executable XLA built, so results are the same). On an unchanged tree a re-run took 169 s
 # instead of 437 s; a fresh machine (CI) gains nothing (413 s with a cold cache). The CLI's
-# tests use it too (jaxmps/compile_cache.py keeps a directory JAX already has). Off with
+# tests use it too (jaxmps/driver/compile_cache.py keeps a directory JAX already has). Off with
 # JAX_ENABLE_COMPILATION_CACHE=false; the directory is emptied once it passes 2 GB.
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     import shutil
@@ -54,12 +54,12 @@ def table_sets(table) -> list[list[int]]:
 
 def fluid_only_config(x, l0: float, **overrides):
     """A Config of fluid particles only in a box around the unit lattices of the tests."""
-    from jaxmps.config import Config
+    from jaxmps.core.config import Config
 
     base = dict(
         n_fluid=len(x), n_wall=0, n_dummy=0, l0=l0, domain_lo=(-0.5, -0.5), domain_hi=(2.1, 2.1)
     )
-    return Config(**{**base, **overrides})
+    return Config.create(**{**base, **overrides})
 
 
 @pytest.fixture(autouse=True, scope="module")

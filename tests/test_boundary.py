@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import boundary, neighbors, operators, pressure, scenes
-from jaxmps.motion import Sway
-from jaxmps.state import as_motion_arrays
-from jaxmps.step import _divergence_velocity
+from jaxmps import scenes
+from jaxmps.core import boundary, neighbors, operators, pressure
+from jaxmps.core.motion import Sway
+from jaxmps.core.state import as_motion_arrays
+from jaxmps.core.step import _divergence_velocity
 
 
 def test_wall_topology_owners_and_normals():
@@ -53,7 +54,7 @@ def _neumann_system(jit_step, steps=30, **options):
     table, _ = neighbors.build(c, x)
     pairs = operators.pairs(c, x, table)
     n = operators.number_density(pairs)
-    surface = n < c.surface_beta * c.n0
+    surface = n < c.method.surface_beta * c.n0
     offsets = boundary.dummy_offsets(c, params, x)
     wall_force = params.rho * boundary.wall_body_force(params, x[c.n_fluid : c.n_active])
     couplings = boundary.neumann_couplings(c, pairs, x, offsets, wall_force)
@@ -99,7 +100,7 @@ def test_neumann_ppe_without_source_is_hydrostatic_at_rest():
     params = s.params
     pairs = operators.pairs(c, x, table)
     n = operators.number_density(operators.pairs(c, x, table, near=True))
-    surface = n < c.surface_beta * c.n0
+    surface = n < c.method.surface_beta * c.n0
     offsets = boundary.dummy_offsets(c, params, x)
     wall_force = params.rho * boundary.wall_body_force(params, x[c.n_fluid : c.n_active])
     couplings = boundary.neumann_couplings(c, pairs, x, offsets, wall_force)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 import jaxmps
-from jaxmps import casefile, cli
+from jaxmps.app import casefile, cli
 
 CASE = """\
 method = "classic"
@@ -98,7 +98,7 @@ def test_calibrate_command_explains_missing_fit_and_records(tmp_path):
 
 
 def test_calibrate_case_from_python_refuses_before_any_simulation(tmp_path):
-    """`jaxmps.calibrate_case` is the command's workflow: nothing to fit or no record for the
+    """`jaxmps.app.calibrate_case` is the command's workflow: nothing to fit or no record for the
     named probe is refused with the same words, and nothing is written."""
     import pytest
 

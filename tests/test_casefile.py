@@ -6,8 +6,9 @@ import pathlib
 import numpy as np
 import pytest
 
-from jaxmps import casefile, cli, io
-from jaxmps.casefile import CaseError
+from jaxmps.app import casefile, cli
+from jaxmps.app.casefile import CaseError
+from jaxmps.driver import io
 
 CASES = sorted(
     (pathlib.Path(__file__).parents[1] / "experiments" / "validation" / "cases").glob("*.toml")
@@ -40,7 +41,7 @@ def test_scene_to_toml_to_scene_gives_identical_config(tiny_case, tmp_path):
     back = casefile.load_case(path)
     assert back == case
     a, b = casefile.build_scene(case), casefile.build_scene(back)
-    assert a.config == b.config and not a.config.collision
+    assert a.config == b.config and not a.config.method.collision
     assert a.params.to_dict() == b.params.to_dict()
     np.testing.assert_array_equal(a.state.position, b.state.position)
 

@@ -2,7 +2,8 @@ import json
 
 import pytest
 
-from jaxmps import cli, io
+from jaxmps.app import cli
+from jaxmps.driver import io
 
 
 def test_cli_run_writes_readable_results(tmp_path):
@@ -61,7 +62,7 @@ def test_cli_second_process_loads_compiled_programs_from_the_cache(tmp_path):
         args = ["run", "hydrostatic", "--l0", "0.05", "--t-end", "0.01", "--out", str(out)]
         args += ["--json", "--quiet", "--cache-dir", str(tmp_path / "cache")]
         done = subprocess.run(
-            [sys.executable, "-m", "jaxmps.cli", *args], env=env, capture_output=True, text=True
+            [sys.executable, "-m", "jaxmps.app.cli", *args], env=env, capture_output=True, text=True
         )
         assert done.returncode == 0, done.stderr
         summaries.append(json.loads(done.stdout)["compile_cache"])
@@ -76,7 +77,7 @@ def test_cli_second_process_loads_compiled_programs_from_the_cache(tmp_path):
     env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path / "jax-cache")
     args = ["run", "hydrostatic", "--l0", "0.05", "--t-end", "0.01", "--json", "--no-cache"]
     done = subprocess.run(
-        [sys.executable, "-m", "jaxmps.cli", *args, "--out", str(tmp_path / "third")],
+        [sys.executable, "-m", "jaxmps.app.cli", *args, "--out", str(tmp_path / "third")],
         env=env,
         capture_output=True,
         text=True,

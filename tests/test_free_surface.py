@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 from conftest import fluid_only_config
 
-from jaxmps import kernels, neighbors, operators, pressure
-from jaxmps.state import make_params
+from jaxmps.core import kernels, neighbors, operators, pressure
+from jaxmps.core.state import make_params
 
 
 def _half_lattice(l0, nx=15, ny=8):
@@ -27,7 +27,7 @@ def test_ghost_weight_is_the_linear_extrapolation_to_the_missing_neighbours():
     surface = jnp.asarray(x[:, 1] > -0.5 * l0)  # the top row
     a = np.asarray(pressure.ghost_weight(c, p, surface))
     i = 7  # the middle of the top row: its support is complete sideways
-    re = c.re_laplacian * l0
+    re = c.method.re_laplacian * l0
     expected = 0.0
     for dx in range(-4, 5):
         for dy in range(1, 5):
@@ -46,7 +46,7 @@ def test_ghost_row_keeps_the_ppe_symmetric_positive_definite():
     c = fluid_only_config(x, l0, domain_lo=(-1.0, -1.5), domain_hi=(2.5, 1.0), compressibility=0.0)
     table, _ = neighbors.build(c, jnp.asarray(x))
     p = operators.pairs(c, jnp.asarray(x), table)
-    surface = operators.number_density(p) < c.surface_beta * c.n0
+    surface = operators.number_density(p) < c.method.surface_beta * c.n0
     ghost = pressure.ghost_weight(c, p, surface)
     params = make_params(dt=1e-3)
     none = jnp.zeros(c.n_active, bool)

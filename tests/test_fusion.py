@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import fusion
+from jaxmps.core import fusion
 
 
 def test_materialised_returns_the_arrays_and_differentiates_as_the_identity():

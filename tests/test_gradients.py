@@ -11,8 +11,8 @@ import pytest
 
 import jaxmps
 from jaxmps import scenes
-from jaxmps.motion import Sway
-from jaxmps.probes import PressureProbe
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import PressureProbe
 
 
 def _scene(method="sun"):
@@ -79,7 +79,7 @@ def test_twin_calibration_recovers_the_amplitude():
     t = np.asarray(d.time)
     target = {"p": (t[5::3], np.asarray(d.probes[5::3, 0]))}
     start = s.params.replace(motion=Sway(jnp.asarray(0.005), jnp.asarray(6.0), 0.0, 0.0))
-    start = start.replace(motion=jaxmps.state.as_motion_arrays(start.motion, "float64"))
+    start = start.replace(motion=jaxmps.core.state.as_motion_arrays(start.motion, "float64"))
     r = jaxmps.calibrate(
         s,
         target,

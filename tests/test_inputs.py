@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import casefile, cli, io, scenes
-from jaxmps.probes import PressureProbe
+from jaxmps import scenes
+from jaxmps.app import casefile, cli
+from jaxmps.core.probes import PressureProbe
+from jaxmps.driver import io
 
 
 @pytest.fixture(scope="module")

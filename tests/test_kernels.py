@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import kernels
+from jaxmps.core import kernels
 
 
 @pytest.mark.parametrize(

@@ -7,8 +7,8 @@ import pytest
 
 import jaxmps
 from jaxmps import scenes
-from jaxmps.motion import Heave, Pitch, Sampled, Sway
-from jaxmps.probes import LevelProbe, PressureProbe
+from jaxmps.core.motion import Heave, Pitch, Sampled, Sway
+from jaxmps.core.probes import LevelProbe, PressureProbe
 
 G = jnp.array([0.0, -9.81])
 
@@ -44,7 +44,7 @@ def test_pitch_forces_match_rotating_frame_formula():
 
 def test_zero_pitch_equals_the_static_tank_exactly():
     s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02)
-    moving = s.params.replace(motion=jaxmps.state.as_motion_arrays(Pitch(0.0, 2.0), "float64"))
+    moving = s.params.replace(motion=jaxmps.core.state.as_motion_arrays(Pitch(0.0, 2.0), "float64"))
     a, _ = jaxmps.rollout(s, 15)
     b, _ = jaxmps.rollout(s, 15, params=moving)
     np.testing.assert_array_equal(a.position, b.position)
@@ -84,7 +84,7 @@ def test_level_probe_reads_the_depth_within_l0(probed_tank):
 def test_probe_history_is_written_to_hdf5(tmp_path):
     s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, probes=[LevelProbe("h", 0.05)])
     jaxmps.simulate(s, 0.02, progress=False, save_every=4, out=tmp_path)
-    back = jaxmps.io.load(tmp_path / "result.h5")
+    back = jaxmps.driver.io.load(tmp_path / "result.h5")
     assert len(back.probes["h"]["time"]) == len(back.diagnostics["time"])
     assert back.probes["h"]["value"][0] == pytest.approx(0.1, abs=0.02)
 

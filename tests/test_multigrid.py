@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import multigrid, pressure
+from jaxmps.core import multigrid, pressure
 from tests.test_boundary import _neumann_system
 from tests.test_pressure import check_implicit_gradient, classic_system
 
@@ -93,7 +93,7 @@ def test_auto_picks_multigrid_only_for_large_scenes():
     from jaxmps import scenes
 
     small = scenes.dam_break(l0=0.146 / 8).config
-    assert small.preconditioner == "auto" and not small.multigrid
+    assert small.ppe.preconditioner == "auto" and not small.multigrid
     assert small.replace(preconditioner="multigrid").multigrid
     with pytest.raises(ValueError, match="preconditioner"):
         small.replace(preconditioner="ilu")
@@ -104,14 +104,15 @@ def test_overcorrection_keeps_the_solution_and_cuts_iterations():
     column at a/30 (1,800 fluid particles, three grid levels) with a random right-hand side,
     the default alpha = 1.6 reaches the same solution as the plain Galerkin correction
     (alpha = 1) in at least 15 % fewer CG iterations (the V-cycle stays SPD: test above)."""
-    from jaxmps import neighbors, operators, scenes
+    from jaxmps import scenes
+    from jaxmps.core import neighbors, operators
 
     s = scenes.dam_break(l0=0.146 / 30, preconditioner="multigrid")
     c, x = s.config, s.state.position
-    assert c.mg_overcorrection > 1 and len(multigrid.grid_shapes(c)) >= 3
+    assert c.ppe.mg_overcorrection > 1 and len(multigrid.grid_shapes(c)) >= 3
     table, _ = neighbors.build(c, x)
     pairs = operators.pairs(c, x, table)
-    surface = operators.number_density(pairs) < c.surface_beta * c.n0
+    surface = operators.number_density(pairs) < c.method.surface_beta * c.n0
     rhs = jnp.asarray(np.random.default_rng(5).normal(size=c.n_active))
     sysm = pressure.assemble(c, s.params, pairs, surface, rhs, position=x)
     zero = jnp.zeros_like(sysm.rhs)
@@ -146,8 +147,8 @@ def test_an_earlier_systems_preconditioner_solves_the_new_system(classic):
 def test_preconditioner_is_rebuilt_when_the_surface_changes_or_it_is_old(classic):
     """The step keeps the carried preconditioner only while it has served fewer
     than mg_reuse solves and its Dirichlet rows are the system's."""
-    from jaxmps.state import State
-    from jaxmps.step import _preconditioner, first_solver
+    from jaxmps.core.state import State
+    from jaxmps.core.step import _preconditioner, first_solver
 
     c, sysm, _ = classic
     c = c.replace(mg_reuse=3)
@@ -170,7 +171,7 @@ def test_rollout_reusing_the_preconditioner_keeps_the_trajectory():
     """Over 20 steps of a small multigrid dam break, reusing the preconditioner (mg_reuse=10)
     gives the trajectory of a build every step to within the CG tolerance, and reuses it."""
     from jaxmps import scenes
-    from jaxmps.rollout import run_steps
+    from jaxmps.driver.rollout import run_steps
 
     finals, built = [], []
     for reuse in (1, 10):

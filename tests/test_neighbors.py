@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from conftest import brute_force, table_sets
 
-from jaxmps import flags, neighbors, scenes
-from jaxmps.config import Config
-from jaxmps.flags import Flag
+from jaxmps import scenes
+from jaxmps.core import flags, neighbors
+from jaxmps.core.config import Config
+from jaxmps.core.flags import Flag
 
 build = jax.jit(neighbors.build, static_argnums=0)
 
@@ -23,7 +24,7 @@ def _config(n, n_active, **kw):
         row_capacity=120,
     )
     base.update(kw)
-    return Config(**base)
+    return Config.create(**base)
 
 
 def test_random_points_match_brute_force():
@@ -51,9 +52,9 @@ def test_interior_lattice_count():
     s = scenes.hydrostatic(width=0.4, depth=0.4, l0=0.02)
     c = s.config
     table, _ = build(c, s.state.position)
-    from jaxmps.kernels import lattice_neighbor_count
+    from jaxmps.core.kernels import lattice_neighbor_count
 
-    expected = lattice_neighbor_count(c.re_laplacian + c.skin)
+    expected = lattice_neighbor_count(c.method.re_laplacian + c.search.skin)
     assert int(jnp.max(table.count)) == expected
 
 
@@ -78,7 +79,7 @@ def test_near_table_is_the_table_within_the_near_radius():
     c = _config(600, 450)
     expected = brute_force(x, 450, c.near_radius)
     need = max(len(s) for s in expected)
-    assert need < c.max_neighbors
+    assert need < c.capacity.max_neighbors
     table, stats = build(c.replace(near_neighbors=need), jnp.asarray(x))
     assert int(stats.flags) == 0 and int(stats.max_near) == need
     assert table.near_index.shape == (450, need)
@@ -115,10 +116,12 @@ def test_fine_and_traditional_cell_links_give_identical_neighbour_sets():
     x = np.asarray(s.state.position).copy()
     nf = s.config.n_fluid
     x[:nf] += rng.uniform(-0.2, 0.2, (nf, 2)) * s.config.l0
-    fine = s.config.replace(row_capacity=2 * s.config.row_capacity)
+    fine = s.config.replace(row_capacity=2 * s.config.capacity.row_capacity)
     cell = scenes.dam_break(l0=0.146 / 8, neighbor_search="cell").config
     t_fine, s_fine = build(fine, jnp.asarray(x))
-    t_cell, s_cell = build(cell.replace(row_capacity=2 * cell.row_capacity), jnp.asarray(x))
+    t_cell, s_cell = build(
+        cell.replace(row_capacity=2 * cell.capacity.row_capacity), jnp.asarray(x)
+    )
     assert int(s_fine.flags) == 0 and int(s_cell.flags) == 0
     assert (
         table_sets(t_fine)
@@ -145,7 +148,7 @@ def test_rollout_reuses_the_table_and_matches_a_fresh_search_every_step(jit_step
     """The carried (Verlet) table is searched again only when needed, and the trajectory equals
     stepping with a new search every step (up to the order of the sums)."""
     from jaxmps import scenes
-    from jaxmps.rollout import run_steps
+    from jaxmps.driver.rollout import run_steps
 
     s = scenes.dam_break(l0=0.146 / 8)
     c = s.config.replace(row_capacity=24)  # room for the collapse (the scene sizes it at rest)

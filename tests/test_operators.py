@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import fluid_only_config
 
-from jaxmps import neighbors, operators
+from jaxmps.core import neighbors, operators
 from jaxmps.scenes._build import fluid_block
 
 L0 = 0.1

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import io, scenes
+from jaxmps import scenes
+from jaxmps.driver import io
 
 STEPS = 350
 INTERVALS = (1, 7, 50)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxmps import casefile, cli, io
+from jaxmps.app import casefile, cli
+from jaxmps.driver import io
 
 
 @pytest.fixture

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import scenes, validation
+from jaxmps import scenes
+from jaxmps.post import validation
 
 
 @pytest.fixture(scope="module")

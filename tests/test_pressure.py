@@ -5,8 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import flags, neighbors, operators, pressure, scenes
-from jaxmps.flags import Flag
+from jaxmps import scenes
+from jaxmps.core import flags, neighbors, operators, pressure
+from jaxmps.core.flags import Flag
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,7 @@ def classic_system(jit_step, **options):
     table, _ = neighbors.build(c, state.position)
     pairs = operators.pairs(c, state.position, table)
     n = operators.number_density(pairs)
-    surface = n < c.surface_beta * c.n0
+    surface = n < c.method.surface_beta * c.n0
     assert 0 < int(surface.sum()) < c.n_active
     src = pressure.density_source(c, params, n)
     sysm = pressure.assemble(c, params, pairs, surface, src, position=state.position)
@@ -59,7 +60,7 @@ def test_pcg_solution_matches_dense_solve_and_reports_convergence(system):
     exact = np.linalg.solve(_dense(sysm), np.asarray(sysm.rhs))
     np.testing.assert_allclose(p, exact, rtol=1e-6, atol=1e-6 * np.abs(exact).max())
     assert float(info.residual) <= c.tolerance
-    assert 0 < int(info.iterations) < c.cg_maxiter
+    assert 0 < int(info.iterations) < c.ppe.cg_maxiter
     assert np.all(np.asarray(p)[np.asarray(sysm.dirichlet)] == 0)
 
 
@@ -88,7 +89,7 @@ def test_packed_ppe_rows_and_near_table_leave_the_step_unchanged(jit_step, metho
     CG iterations and the same states, to rounding."""
     s = scenes.dam_break(l0=0.146 / 8, method=method)
     c = s.config
-    assert c.ppe_columns < c.max_neighbors and c.near_columns < c.max_neighbors
+    assert c.ppe_columns < c.capacity.max_neighbors and c.near_columns < c.capacity.max_neighbors
     states = {}
     full = c.replace(ppe_neighbors=None, near_neighbors=None)
     for name, config in (("packed", c), ("full", full)):
@@ -121,7 +122,7 @@ def test_rollout_starts_each_solve_from_the_last_two_solutions(jit_step):
     """A rollout starts CG from 2 p^n - p^(n-1) of the unclipped solutions it carries; a lone
     step only has the state's clipped pressure. Early in the a/8 classic dam break the
     rollout needs fewer CG iterations per step (measured 26 against 28) for the same flow."""
-    from jaxmps.rollout import run_steps
+    from jaxmps.driver.rollout import run_steps
 
     s = scenes.dam_break(l0=0.146 / 8, method="classic")
     final, diag = run_steps(s.config, s.params, s.state, 15)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import casefile, cli, io
+from jaxmps.app import casefile, cli
+from jaxmps.driver import io
 
 
 def interrupt_at_frame(monkeypatch, k: int) -> None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import fluid_only_config
 
-from jaxmps import neighbors, operators, shifting
+from jaxmps.core import neighbors, operators, shifting
 from jaxmps.scenes._build import fluid_block
 
 L0 = 0.1
@@ -44,7 +44,7 @@ def test_perturbed_lattice_moves_towards_regular():
     for _ in range(20):
         c, p = _setup(x)
         dr = np.asarray(shifting.shift(c, p, jnp.zeros(len(x), bool), 1.0, 0.05, 0.01))
-        assert np.abs(dr).max() <= c.shift_limit * L0 + 1e-15
+        assert np.abs(dr).max() <= c.method.shift_limit * L0 + 1e-15
         x = x + dr
     assert disorder(x) < 0.7 * before
 
@@ -54,7 +54,7 @@ def test_surface_particles_are_not_shifted_and_near_surface_only_tangentially():
     x = fluid_block(0.0, 0.0, 16, 8, L0) + rng.uniform(-0.15, 0.15, (128, 2)) * L0
     c, p = _setup(x)
     n = np.asarray(operators.number_density(p))
-    surface = jnp.asarray(n < c.surface_beta * c.n0)
+    surface = jnp.asarray(n < c.method.surface_beta * c.n0)
     dr = np.asarray(shifting.shift(c, p, surface, 1.0, 0.05, 0.01))
     assert np.all(dr[np.asarray(surface)] == 0)
     # the top layer below the surface must not be pushed out through the free surface

@@ -6,17 +6,19 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import io, scenes, timestep
+from jaxmps import scenes
+from jaxmps.core import timestep
+from jaxmps.driver import io
 
 
 def test_scene_keeps_the_capacities_it_is_given():
     sized = scenes.dam_break(l0=0.146 / 8)
     given = scenes.dam_break(l0=0.146 / 8, row_capacity=37, ppe_neighbors=31)
-    assert (given.config.row_capacity, given.config.ppe_neighbors) == (37, 31)
+    assert (given.config.capacity.row_capacity, given.config.capacity.ppe_neighbors) == (37, 31)
     # the ones left out are sized as before
-    assert given.config.max_neighbors == sized.config.max_neighbors
-    assert given.config.near_neighbors == sized.config.near_neighbors
-    assert sized.config.row_capacity != 37
+    assert given.config.capacity.max_neighbors == sized.config.capacity.max_neighbors
+    assert given.config.capacity.near_neighbors == sized.config.capacity.near_neighbors
+    assert sized.config.capacity.row_capacity != 37
 
 
 def test_capacity_overflow_regrows_and_gives_the_same_answer(tmp_path):

@@ -6,9 +6,9 @@ import re
 import jax
 
 from jaxmps import scenes
-from jaxmps.motion import Sway
-from jaxmps.probes import PressureProbe
-from jaxmps.step import step
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import PressureProbe
+from jaxmps.core.step import step
 
 OPTIONAL = {"motion", "probes", "shifting", "neumann"}
 

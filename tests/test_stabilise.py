@@ -1,14 +1,11 @@
 """Dynamic stabilisation (step.stabilise): a close pair is restored to d_DS in one step."""
 
-import sys
-
 import jax.numpy as jnp
 import numpy as np
 from conftest import fluid_only_config
 
-from jaxmps import neighbors, operators
-
-step_module = sys.modules["jaxmps.step"]
+from jaxmps.core import neighbors, operators
+from jaxmps.core import step as step_module
 
 
 def _pairs(c, x):

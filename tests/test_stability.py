@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxmps
-from jaxmps import scenes, validation
+from jaxmps import scenes
+from jaxmps.post import validation
 
 
 def test_inviscid_layer_three_particles_deep_stays_at_rest():

@@ -67,6 +67,26 @@ def test_no_import_cycle_between_modules():
     assert not cycles, " ; ".join(" -> ".join(c) for c in cycles)
 
 
+LAYERS = ["core", "driver", "post", "scenes", "app"]
+
+
+def test_each_layer_imports_only_the_layers_before_it():
+    """core, driver, post, scenes, app: a module imports its own layer or earlier ones."""
+    mods = _modules()
+
+    def layer(module: str) -> int:
+        parts = module.split(".")
+        return LAYERS.index(parts[1]) if len(parts) > 1 and parts[1] in LAYERS else len(LAYERS)
+
+    wrong = [
+        f"{name} imports {module}"
+        for name, path in mods.items()
+        for module, _ in _imports(name, path, mods)
+        if module in mods and layer(module) > layer(name)
+    ]
+    assert not wrong, "; ".join(wrong)
+
+
 def test_no_private_imports_across_modules():
     mods = _modules()
     crossing = []
@@ -107,6 +127,11 @@ def test_the_module_map_in_docs_names_every_module():
     """docs/architecture.md lists every module of the package, and no module that is gone."""
     text = (ROOT.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
     named = set(re.findall(r"`(jaxmps/[\w/]+\.py|jaxmps/scenes/)`", text))
-    files = {str(p.relative_to(ROOT.parent)) for p in ROOT.glob("*.py")} | {"jaxmps/scenes/"}
+    modules = [
+        p
+        for p in ROOT.rglob("*.py")
+        if "scenes" not in p.parts and (p.name != "__init__.py" or p.parent == ROOT)
+    ]
+    files = {str(p.relative_to(ROOT.parent)) for p in modules} | {"jaxmps/scenes/"}
     assert files - named == set(), f"missing from docs/architecture.md: {files - named}"
     assert named - files == set(), f"named in docs/architecture.md but absent: {named - files}"

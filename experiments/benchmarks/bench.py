@@ -12,7 +12,7 @@ counted with the FLUID particles (`ps_per_s`) and with all particles (`ps_per_s_
 dummies included); PySPH's count is all its particles (fluid + solid).
 
 Forward rows (per size and method), all in one process:
-- compile_s: `jaxmps.rollout.run_steps.lower(config, params, state, steps).compile()`;
+- compile_s: `jaxmps.driver.rollout.run_steps.lower(config, params, state, steps).compile()`;
 - warm-up: one chunk of `steps` steps from the scene's initial state (its final state is the
   starting state of every timed repeat, so each repeat does the same work); ms_per_step: the
   median over `repeats` chunks / steps; flags must be 0 (else capacities are grown and retried);
@@ -44,7 +44,7 @@ Forward rows (per size and method), all in one process:
 Gradient rows (`--grad-sizes`, default 1k; sun and classic): loss = mean final fluid pressure /
 (rho g 2a) + mean final fluid x / a after `--grad-steps` (200) steps, differentiated w.r.t. all
 of Params (one reverse pass); forward, value+grad and value+grad with checkpoint 20
-(`jaxmps.rollout`), median of 3 after warm-up, compile separate; temp+argument MB from
+(`jaxmps.driver.rollout`), median of 3 after warm-up, compile separate; temp+argument MB from
 memory_analysis(); ratios to the forward run.
 
 Reference rows: `bench_reference.ClassicMPS` (NumPy/SciPy, classic MPS written from the
@@ -92,7 +92,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmps
-import jaxmps.step
+import jaxmps.core.step
 from experiments.benchmarks import RESULTS, write_table
 from experiments.benchmarks.common import (
     SIZES,
@@ -110,9 +110,9 @@ from experiments.benchmarks.common import (
     triad_bandwidth,
 )
 from experiments.benchmarks.peers import DEFAULT_PYSPH, bench_pysph, bench_reference
-from jaxmps import neighbors
-from jaxmps.flags import describe
-from jaxmps.rollout import run_checkpointed, run_steps
+from jaxmps.core import neighbors
+from jaxmps.core.flags import describe
+from jaxmps.driver.rollout import run_checkpointed, run_steps
 
 
 def bench_forward(

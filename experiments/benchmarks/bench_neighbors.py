@@ -21,7 +21,8 @@ import numpy as np
 
 import jaxmps  # noqa: F401
 from experiments.benchmarks import write_table
-from jaxmps import neighbors, scenes
+from jaxmps import scenes
+from jaxmps.core import neighbors
 
 A = 0.146
 
@@ -55,7 +56,7 @@ def main() -> None:
         result = {}
         for search in ("cell", "fine"):
             s = scenes.dam_break(l0=A / n, neighbor_search=search)
-            c = s.config.replace(row_capacity=int(s.config.row_capacity * 1.3))
+            c = s.config.replace(row_capacity=int(s.config.capacity.row_capacity * 1.3))
             compile_s, run_s = timed(neighbors.build, c, x, repeats=args.repeats)
             table, stats = jax.jit(neighbors.build, static_argnums=0)(c, x)
             assert int(stats.flags) == 0
@@ -65,7 +66,7 @@ def main() -> None:
                     particles=c.n_total,
                     search=search,
                     candidates=sum(c.row_capacities()),
-                    K=c.max_neighbors,
+                    K=c.capacity.max_neighbors,
                     compile_s=compile_s,
                     ms_per_build=1e3 * run_s,
                     ratio_to_cell=run_s / result["cell"][1],

@@ -23,7 +23,7 @@ Neighbours: scipy.spatial.cKDTree.query_pairs at x^n (3.1 l0, for the viscosity)
 (3.1 l0, which contains the 2.1 l0 pairs). No collision safeguard (jaxmps classic has one;
 it does not fire in a tank at rest, which is what the check below uses).
 
-The check: 10 steps from the scene's state at rest, against `jaxmps.rollout.run_steps`
+The check: 10 steps from the scene's state at rest, against `jaxmps.driver.rollout.run_steps`
 (classic, collision off) on the same particles: the relative L2 difference of the pressures,
 and the bottom fluid row's mean pressure over rho g H (the pressure builds up from the first
 steps, p = 0 after the first one, so it is still a fraction of rho g H, the same in both
@@ -152,7 +152,7 @@ def check(n: int, steps: int, compare: int = 10) -> dict:
     import jax
 
     from jaxmps import scenes
-    from jaxmps.rollout import run_steps
+    from jaxmps.driver.rollout import run_steps
 
     scene = scenes.dam_break(l0=0.146 / n, method="classic", collision=False)
     c = scene.config

@@ -26,8 +26,8 @@ import numpy as np
 import jaxmps
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import make_scene
-from jaxmps.config import CAPACITIES
-from jaxmps.rollout import run_steps
+from jaxmps.core.config import CAPACITIES
+from jaxmps.driver.rollout import run_steps
 
 
 def late_start(size: str, method: str, variant: dict, t: float):

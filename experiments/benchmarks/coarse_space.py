@@ -44,8 +44,8 @@ import scipy.sparse.linalg as spl
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import capture_system, make_scene
-from jaxmps import multigrid, pressure
-from jaxmps.rollout import run_steps
+from jaxmps.core import multigrid, pressure
+from jaxmps.driver.rollout import run_steps
 
 
 def pcg(a, b, x0, precondition, tol: float, maxiter: int = 2000) -> int:
@@ -141,7 +141,7 @@ def main() -> None:
     rows = np.broadcast_to(np.arange(n), index.shape).ravel()
     a = sp.csr_matrix((-weight.ravel(), (rows, index.ravel())), shape=(n, n)) + sp.diags(diag)
     x0 = np.where(dirichlet, 0.0, np.asarray(x0))
-    tol, omega, l0 = config.tolerance, config.mg_omega, config.l0
+    tol, omega, l0 = config.tolerance, config.ppe.mg_omega, config.l0
     lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
     solve = functools.partial(pcg, a, b, x0, tol=tol)
 
@@ -161,7 +161,7 @@ def main() -> None:
                 x = x + omega * (r - a @ x) / diag
             res = r - a @ x
             rc = np.bincount(cell, weights=res, minlength=ny * nx + 1)[:-1].reshape(ny, nx)
-            e = config.mg_overcorrection * np.asarray(grid_cycle(jnp.asarray(rc)))
+            e = config.ppe.mg_overcorrection * np.asarray(grid_cycle(jnp.asarray(rc)))
             x = x + np.concatenate([e.ravel(), [0.0]])[cell]
             for _ in range(nu):
                 x = x + omega * (r - a @ x) / diag
@@ -177,7 +177,7 @@ def main() -> None:
         rc = np.bincount(cell, weights=r, minlength=ny * nx + 1)[:-1].reshape(ny, nx)
         apt = np.bincount(neighbor.ravel(), (coupling * x1).ravel(), minlength=np.prod(grid))
         rc = rc - apt.reshape(grid)[1:-1, 1:-1]
-        e = config.mg_overcorrection * np.asarray(grid_cycle(jnp.asarray(rc)))
+        e = config.ppe.mg_overcorrection * np.asarray(grid_cycle(jnp.asarray(rc)))
         ape = (coupling * np.pad(e, 1).ravel()[neighbor]).sum(axis=0)
         return r / diag + np.concatenate([e.ravel(), [0.0]])[cell] - omega * ape / diag
 
@@ -201,8 +201,8 @@ def main() -> None:
     cells = np.unique(cell[cell < ny * nx]).size  # the non-empty cells of the first level
     row(
         "vcycle",
-        config.mg_cell,
-        config.mg_overcorrection,
+        config.ppe.mg_cell,
+        config.ppe.mg_overcorrection,
         cells,
         2,
         lambda r: np.asarray(shipped(r)),
@@ -210,8 +210,8 @@ def main() -> None:
     row("jacobi", "", "", 0, 1, lambda r: r / diag)
     row(
         "hybrid, shipped grid cycle",
-        config.mg_cell,
-        config.mg_overcorrection,
+        config.ppe.mg_cell,
+        config.ppe.mg_overcorrection,
         cells,
         1,
         hybrid_grid,
@@ -219,13 +219,13 @@ def main() -> None:
     for nu in (2, 3):
         row(
             f"fine sweeps {nu}",
-            config.mg_cell,
-            config.mg_overcorrection,
+            config.ppe.mg_cell,
+            config.ppe.mg_overcorrection,
             cells,
             2 * nu,
             fine_sweeps(nu),
         )
-    for h in (config.mg_cell, 4.0, 3.0):
+    for h in (config.ppe.mg_cell, 4.0, 3.0):
         p_const = constant_prolongation(position, free, lo, hi, h * l0)
         p_lin = linear_prolongation(position, free, lo, hi, h * l0)
         for alpha in (1.0, 1.3, 1.6):

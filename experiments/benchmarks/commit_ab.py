@@ -77,7 +77,7 @@ def chunk(package: str, size: str, method: str, steps: int, start=None):
     else:
         fields = ("position", "velocity", "pressure", "time", "step")
         state = s.state.replace(**{f: getattr(start.state, f) for f in fields})
-        config = config.replace(**{k: getattr(start.config, k) for k in CAPACITIES})
+        config = config.replace(**{k: start.config.setting(k) for k in CAPACITIES})
     compiled = run_steps.lower(config, s.params, state, steps).compile()
     out = jax.block_until_ready(compiled(s.params, state))
     return compiled, s.params, state, out

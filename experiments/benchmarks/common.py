@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 import resource
 import statistics
-import sys
 import time
 
 import jax
@@ -14,12 +13,13 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmps
-import jaxmps.step
-from jaxmps import pressure, scenes
-from jaxmps.capacities import grow as grow_capacities
-from jaxmps.config import CAPACITIES
-from jaxmps.flags import CAPACITY, describe
-from jaxmps.rollout import run_steps
+import jaxmps.core.step
+from jaxmps import scenes
+from jaxmps.core import pressure
+from jaxmps.core.config import CAPACITIES
+from jaxmps.core.flags import CAPACITY, describe
+from jaxmps.driver.capacities import grow as grow_capacities
+from jaxmps.driver.rollout import run_steps
 
 A = 0.146
 SIZES = {"1k": 22, "5k": 50, "7k": 59, "20k": 100, "80k": 200}
@@ -98,7 +98,7 @@ def capture_system(config, params, state, with_position: bool = False):
     def traced(config, params, state):
         pressure.solve, pressure.assemble = spy, spy_assemble
         try:
-            sys.modules["jaxmps.step"].step(config, params, state)
+            jaxmps.step(config, params, state)
         finally:
             pressure.solve, pressure.assemble = original, original_assemble
         if with_position:

@@ -1,4 +1,4 @@
-"""What the persistent compilation cache saves a run of the CLI (jaxmps/compile_cache.py).
+"""What the persistent compilation cache saves a run of the CLI (jaxmps/driver/compile_cache.py).
 
     python -m experiments.benchmarks.compile_cache [--scene dam-break] [--rounds 3] [--tag NAME]
         [-- extra jaxmps run arguments]
@@ -25,13 +25,13 @@ import time
 import numpy as np
 
 from experiments.benchmarks import write_table
-from jaxmps import io
+from jaxmps.driver import io
 
 CASES = ("no cache", "cold cache", "warm cache")
 
 
 def run_once(scene: str, extra: list[str], out: str, cache: str | None) -> dict:
-    args = [sys.executable, "-m", "jaxmps.cli", "run", scene, "--json", "--out", out, *extra]
+    args = [sys.executable, "-m", "jaxmps.app.cli", "run", scene, "--json", "--out", out, *extra]
     args += ["--no-cache"] if cache is None else ["--cache-dir", cache]
     t0 = time.perf_counter()
     done = subprocess.run(args, capture_output=True, text=True, check=True)

@@ -39,7 +39,7 @@ def child(args) -> None:
 
     import jaxmps
     from jaxmps import scenes
-    from jaxmps.probes import PressureProbe
+    from jaxmps.core.probes import PressureProbe
 
     caps = json.loads(args.caps)
     scene = scenes.dam_break(l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)])
@@ -99,11 +99,14 @@ def main() -> None:
     import jaxmps
     from experiments.benchmarks import write_table
     from jaxmps import scenes
-    from jaxmps.probes import PressureProbe
+    from jaxmps.core.probes import PressureProbe
 
     scene = scenes.dam_break(l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)])
     sized = jaxmps.fit_capacities(scene, max(args.steps))
-    caps = dict(row_capacity=sized.config.row_capacity, max_neighbors=sized.config.max_neighbors)
+    caps = dict(
+        row_capacity=sized.config.capacity.row_capacity,
+        max_neighbors=sized.config.capacity.max_neighbors,
+    )
     print(f"{scene.config.n_fluid} fluid particles, dt = {float(scene.params.dt):.3g} s, {caps}")
     rows = []
     for n in args.steps:

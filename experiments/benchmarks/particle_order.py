@@ -25,9 +25,9 @@ import numpy as np
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import make_scene
-from jaxmps.rollout import run_steps
+from jaxmps.driver.rollout import run_steps
 
-step_module = importlib.import_module("jaxmps.step")  # the package exports the function `step`
+step_module = importlib.import_module("jaxmps.core.step")  # the package exports the function `step`
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from experiments.benchmarks.common import make_scene
-from jaxmps.rollout import run_steps
+from jaxmps.driver.rollout import run_steps
 
 DEFAULT_PYSPH = "/work/pysph-venv/bin/python"
 

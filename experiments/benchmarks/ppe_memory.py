@@ -33,8 +33,8 @@ import numpy as np
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import capture_system, make_scene
-from jaxmps import multigrid, pressure
-from jaxmps.rollout import run_steps
+from jaxmps.core import multigrid, pressure
+from jaxmps.driver.rollout import run_steps
 
 
 @functools.partial(jax.jit, static_argnums=(0, 4))
@@ -68,7 +68,7 @@ def solve_with(config, system, earlier, x0, mode):
         x0,
         precondition,
         config.tolerance,
-        config.cg_maxiter,
+        config.ppe.cg_maxiter,
     )
 
 

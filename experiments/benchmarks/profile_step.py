@@ -37,7 +37,7 @@ import jax
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import make_scene
-from jaxmps.rollout import run_steps  # noqa: E402
+from jaxmps.driver.rollout import run_steps  # noqa: E402
 
 _SECTIONS = ("FileNames", "FunctionNames", "FileLocations", "StackFrames")
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import capture_system, make_scene
-from jaxmps import pressure
-from jaxmps.rollout import run_steps
+from jaxmps.core import pressure
+from jaxmps.driver.rollout import run_steps
 
 
 def captured_system(size: str, method: str = "sun"):

@@ -36,7 +36,7 @@ import numpy as np
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.solve_ab import captured_system
-from jaxmps import fusion, multigrid, pressure
+from jaxmps.core import fusion, multigrid, pressure
 
 N = 20  # applications per timed loop, CG iterations of the fixed-length solves
 

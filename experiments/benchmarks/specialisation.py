@@ -20,9 +20,9 @@ import jax
 
 from experiments.benchmarks import write_table
 from jaxmps import scenes
-from jaxmps.motion import Sway
-from jaxmps.probes import LevelProbe, PressureProbe
-from jaxmps.rollout import run_steps
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import LevelProbe, PressureProbe
+from jaxmps.driver.rollout import run_steps
 
 
 def time_scene(scene, steps: int) -> tuple[float, float, object]:

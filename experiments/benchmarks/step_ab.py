@@ -45,12 +45,12 @@ try:
     from experiments.benchmarks.common import make_scene
 except ImportError:  # a revision from before experiments/benchmarks/
     from bench import make_scene
-from jaxmps.rollout import run_steps
+from jaxmps.driver.rollout import run_steps
 scene = make_scene(size, method, **json.loads(overrides))
 if start:
     try:
-        from jaxmps.capacities import size as size_capacities
-    except ImportError:  # a revision from before jaxmps.capacities
+        from jaxmps.driver.capacities import size as size_capacities
+    except ImportError:  # a revision from before jaxmps.driver.capacities
         from jaxmps.scenes._build import size_capacities
     saved = np.load(start)
     state = scene.state.replace(**{k: jnp.asarray(saved[k], getattr(scene.state, k).dtype)
@@ -98,7 +98,7 @@ def save_start(size: str, method: str, overrides: dict, t: float, path: str) -> 
 
     jax.config.update("jax_enable_x64", True)
     from experiments.benchmarks.common import make_scene
-    from jaxmps.simulate import simulate
+    from jaxmps.driver.simulate import simulate
 
     result = simulate(make_scene(size, method, **overrides), t, progress=False)
     last = dict(position=result.positions[-1], velocity=result.velocities[-1],

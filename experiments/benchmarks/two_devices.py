@@ -37,7 +37,7 @@ from jax.sharding import PartitionSpec as P  # noqa: E402
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import capture_system, make_scene
-from jaxmps.rollout import run_steps  # noqa: E402
+from jaxmps.driver.rollout import run_steps  # noqa: E402
 
 
 def jacobi_pcg(matvec, dot, diagonal, b, iterations: int):

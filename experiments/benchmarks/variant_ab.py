@@ -7,7 +7,7 @@ Each VARIANT is a JSON dict of Config fields that replace the scene's (`{}`: the
 built); its keys that start with "xla_" are XLA compiler options instead
 (`'{"xla_cpu_experimental_ynn_fusion_type": ""}'`), and keys "flag:MODULE.NAME" set a module
 attribute while the variant is traced, for code variants behind a temporary switch
-(`'{"flag:jaxmps.fusion._PLAIN": false}' '{}'`: the code with `if _PLAIN:` in both forms,
+(`'{"flag:jaxmps.core.fusion._PLAIN": false}' '{}'`: the code with `if _PLAIN:` in both forms,
 the switch removed once the change is measured). Runs
 `bench.make_scene(size, method)` for 20 steps (with `--from-time T`: through the host driver
 to t = T, with the capacities that run grew, to time a developed flow), compiles one
@@ -39,9 +39,9 @@ import numpy as np
 
 from experiments.benchmarks import write_table
 from experiments.benchmarks.common import developed, make_scene
-from jaxmps.rollout import run_steps
+from jaxmps.driver.rollout import run_steps
 
-step_module = importlib.import_module("jaxmps.step")  # the package exports the function `step`
+step_module = importlib.import_module("jaxmps.core.step")  # the package exports the function `step`
 
 
 def _set_flag(name: str, value):

@@ -27,7 +27,9 @@ import numpy as np  # noqa: E402
 
 import jaxmps  # noqa: E402
 from experiments.validation import RESULTS, write_table
-from jaxmps import presets, scenes, validation  # noqa: E402
+from jaxmps import scenes  # noqa: E402
+from jaxmps.core import presets  # noqa: E402
+from jaxmps.post import validation  # noqa: E402
 
 RHO, G = 1000.0, 9.81
 VARIANTS = {

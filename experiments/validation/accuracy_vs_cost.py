@@ -36,7 +36,8 @@ import numpy as np
 import jaxmps
 from experiments.validation import RESULTS, write_table
 from experiments.validation.sloshing_free import fit_damped_sine
-from jaxmps import scenes, validation
+from jaxmps import scenes
+from jaxmps.post import validation
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -51,7 +51,9 @@ def main() -> None:
     if args.run:
         for cmd in commands():
             argv = shlex.split(cmd)
-            subprocess.run([sys.executable, "-m", "jaxmps.cli", *argv[1:]], cwd=root, check=True)
+            subprocess.run(
+                [sys.executable, "-m", "jaxmps.app.cli", *argv[1:]], cwd=root, check=True
+            )
     rows = []
     for case in ("lobovsky", "akyildiz"):
         path = os.path.join(RESULTS, f"calibrate_{case}", "summary.json")

@@ -18,7 +18,8 @@ import os
 
 import jaxmps
 from experiments.validation import RESULTS, write_table
-from jaxmps import plotting, scenes, validation
+from jaxmps import scenes
+from jaxmps.post import plotting, validation
 
 A = scenes.dam_break.__defaults__[0]
 

@@ -36,9 +36,10 @@ import numpy as np
 
 import jaxmps
 from experiments.validation import write_table
-from jaxmps import pressure, scenes
-from jaxmps.motion import Sway
-from jaxmps.probes import PressureProbe
+from jaxmps import scenes
+from jaxmps.core import pressure
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import PressureProbe
 
 STEPS_H = (1e-4, 1e-5, 1e-6, 1e-7)
 

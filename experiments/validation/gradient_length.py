@@ -22,8 +22,8 @@ import jax.numpy as jnp
 import jaxmps
 from experiments.validation import write_table
 from jaxmps import scenes
-from jaxmps.motion import Sway
-from jaxmps.probes import PressureProbe
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import PressureProbe
 
 VARIANTS = {
     "classic": dict(method="classic"),

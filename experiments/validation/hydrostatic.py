@@ -31,8 +31,9 @@ import numpy as np
 
 import jaxmps
 from experiments.validation import write_table
-from jaxmps import scenes, validation
-from jaxmps.config import FLUID
+from jaxmps import scenes
+from jaxmps.core.config import FLUID
+from jaxmps.post import validation
 
 
 def main() -> None:

@@ -21,7 +21,8 @@ import argparse
 
 import jaxmps
 from experiments.validation import write_table
-from jaxmps import scenes, validation
+from jaxmps import scenes
+from jaxmps.post import validation
 
 
 def run(

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -28,9 +27,9 @@ import numpy as np
 
 import jaxmps  # noqa: F401  (float64)
 from experiments.validation import write_table
-from jaxmps import pressure, scenes
-
-step_module = sys.modules["jaxmps.step"]
+from jaxmps import scenes
+from jaxmps.core import pressure
+from jaxmps.core import step as step_module
 
 
 def capture(config, params, state, search, solver):

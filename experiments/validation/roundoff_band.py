@@ -16,7 +16,8 @@ import argparse
 
 import jaxmps
 from experiments.validation import write_table
-from jaxmps import scenes, validation
+from jaxmps import scenes
+from jaxmps.post import validation
 
 
 def main() -> None:

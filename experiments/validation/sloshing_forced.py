@@ -29,8 +29,8 @@ import numpy as np  # noqa: E402
 import jaxmps  # noqa: E402
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes  # noqa: E402
-from jaxmps.motion import Pitch, Sway  # noqa: E402
-from jaxmps.probes import LevelProbe, PressureProbe  # noqa: E402
+from jaxmps.core.motion import Pitch, Sway  # noqa: E402
+from jaxmps.core.probes import LevelProbe, PressureProbe  # noqa: E402
 
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
 

@@ -2,7 +2,7 @@
 
     python -m experiments.validation.stability [--case NAME ...] [--quick]
 
-Every case runs through `jaxmps.simulate` (the driver users run) and ends in one of:
+Every case runs through `jaxmps.driver.simulate` (the driver users run) and ends in one of:
   pass      - no NaN, no particle left the tank, CG converged at every step, no clustering
               (max n*/n0 <= 1.5), the fluid energy E = KE + PE did not grow (closed, unforced
               tanks: E_end <= E_0 + 1e-3 |E_0|, a rise of the centre of mass by 0.1 %), and
@@ -29,9 +29,10 @@ import numpy as np
 
 import jaxmps
 from experiments.validation import RESULTS, write_table
-from jaxmps import scenes, validation
-from jaxmps.flags import Flag
-from jaxmps.motion import Pitch, Sway
+from jaxmps import scenes
+from jaxmps.core.flags import Flag
+from jaxmps.core.motion import Pitch, Sway
+from jaxmps.post import validation
 from jaxmps.scenes import natural_frequency
 
 L, H = 0.4, 0.2  # the sloshing / rest tank
@@ -141,7 +142,7 @@ def precision_case(t_end: float) -> tuple[str, str, dict]:
     """The dam break (a/20) in float32 and float64: the largest difference of the surge front
     (in units of a) over the frames and the RMS difference of the far-wall foot pressure
     (in rho g 2a); pass when the front agrees within 0.02 a."""
-    from jaxmps.probes import PressureProbe
+    from jaxmps.core.probes import PressureProbe
 
     runs = {}
     for dtype in ("float64", "float32"):

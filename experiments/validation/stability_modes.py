@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -29,10 +28,11 @@ import numpy as np
 
 import jaxmps  # noqa: F401  (float64)
 from experiments.validation import write_table
-from jaxmps import operators, scenes
-from jaxmps.rollout import run_steps
+from jaxmps import scenes
+from jaxmps.core import operators
+from jaxmps.core import step as step_module
+from jaxmps.driver.rollout import run_steps
 
-step_module = sys.modules["jaxmps.step"]
 BANDS = ((0, 1.5), (1.5, 3.5), (3.5, 6.5), (6.5, 1e9))
 
 

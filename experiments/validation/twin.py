@@ -35,10 +35,10 @@ import optax
 import jaxmps
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes
-from jaxmps.calibrate import moving_average
-from jaxmps.motion import Sway
-from jaxmps.probes import PressureProbe
-from jaxmps.state import as_motion_arrays
+from jaxmps.app.calibrate import moving_average
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import PressureProbe
+from jaxmps.core.state import as_motion_arrays
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -8,10 +8,11 @@ from dataclasses import dataclass, field
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import boundary, capacities, precision, probes
-from jaxmps.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray
-from jaxmps.state import Params, State, make_params
-from jaxmps.timestep import default_dt
+from jaxmps.core import boundary, precision, probes
+from jaxmps.core.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray
+from jaxmps.core.state import Params, State, make_params
+from jaxmps.core.timestep import default_dt
+from jaxmps.driver import capacities
 
 
 @dataclass
@@ -118,7 +119,7 @@ def assemble_scene(
     owner, wall_dummies, normals = boundary.wall_topology(wall, dummy, len(fluid))
     box = (0.0, meta["tank_width"], 0.0, meta.get("tank_height", math.inf))
     config_overrides["probes"] = probes.resolve(config_overrides.get("probes", ()), l0, box)
-    config = Config(
+    config = Config.create(
         dummy_owner=StaticArray(owner),
         wall_dummies=StaticArray(wall_dummies),
         n_fluid=len(fluid),
@@ -175,7 +176,7 @@ def hydrostatic_guess(fluid: np.ndarray, n: int, l0: float, rho: float, gravity)
 
 
 def check_motion(motion) -> None:
-    from jaxmps import motion as motions
+    from jaxmps.core import motion as motions
 
     known = (motions.Sway, motions.Heave, motions.Pitch, motions.Sampled)
     if motion is not None and not isinstance(motion, known):
@@ -215,7 +216,7 @@ def tank_scene(
     resolves the method preset and options, builds the wall and dummy layers the kernel radii
     need, the domain with headroom above the walls, and assembles the scene. `physics` holds
     the Params keywords (gravity, rho, nu, motion)."""
-    from jaxmps import presets
+    from jaxmps.core import presets
 
     params, config = presets.resolve(method, options)
     re_n = config.get("re_density", 2.1)

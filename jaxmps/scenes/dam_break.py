@@ -32,7 +32,7 @@ def dam_break(
     """Water column `width` x `height` against the left wall of an open tank.
 
     Default: Martin & Moyce's n^2 = 2 column (a x 2a) in a tank 4a wide and 4a high with
-    a = 0.146 m, l0 = a/20. `method` is a preset of `jaxmps.presets` ("sun", the default, or
+    a = 0.146 m, l0 = a/20. `method` is a preset of `jaxmps.core.presets` ("sun", the default, or
     "classic") or a dict of its keys; `options` override single keys: Config fields
     (re_density, collision, surface_beta, ...) or the parameters gamma and shift_coefficient.
     dt defaults to courant_limit l0 / (2 sqrt(g height)), the
@@ -135,7 +135,7 @@ def dam_break_lobovsky(l0: float = 0.01, *, method: str | dict = "sun", **option
     """Lobovsky et al. (2014) dam break, H = 0.3 m: tank 1.61 m long (walls 0.6 m high),
     column 0.6 x 0.3 m. Probes: pressure on the downstream wall at y = 3, 15, 30, 80 mm
     (sensors 1-4, radius 2 l0) and water levels H1-H3 at x = 0.300, 0.865, 1.114 m."""
-    from jaxmps.probes import LevelProbe, PressureProbe
+    from jaxmps.core.probes import LevelProbe, PressureProbe
 
     probes = tuple(
         PressureProbe(f"sensor{k}", 1.61, y) for k, y in enumerate((0.003, 0.015, 0.03, 0.08), 1)
@@ -150,7 +150,7 @@ def dam_break_zhou(l0: float = 0.02, *, method: str | dict = "sun", **options) -
     """Zhou, De Kat & Buchner (1999) dam break: tank 3.22 m long (walls 1.2 m high), column
     1.2 x 0.6 m. Probes: pressure P2 on the far wall at y = 0.16 m (radius 0.045 m, the
     sensor's size) and levels H1, H2 at x = 2.725 m and 2.228 m from the column's back wall."""
-    from jaxmps.probes import LevelProbe, PressureProbe
+    from jaxmps.core.probes import LevelProbe, PressureProbe
 
     probes = (
         PressureProbe("P2", 3.22, 0.16, radius=max(0.045, 2 * l0)),
@@ -166,7 +166,7 @@ def dam_break_zhou(l0: float = 0.02, *, method: str | dict = "sun", **options) -
 def validate(result) -> dict:
     """The Martin & Moyce (1952) surge front of a `dam_break` run: RMS of Z = front/a, raw
     and after the best time shift (`validation.dam_break_errors`)."""
-    from jaxmps import validation
+    from jaxmps.post import validation
 
     err = validation.dam_break_errors(result)
     return {"front_vs_martin_moyce": {k: v for k, v in err.items() if k not in ("T", "Z")}}
@@ -176,7 +176,7 @@ def figures(result, out: str) -> dict[str, str]:
     """front.png: the run's Z(T) against Martin & Moyce (needs three frames or more)."""
     import os
 
-    from jaxmps import plotting, validation
+    from jaxmps.post import plotting, validation
 
     if len(result.times) < 3:
         return {}

@@ -67,6 +67,6 @@ def hydrostatic(
 def validate(result) -> dict:
     """A tank at rest against p = rho g (h - y): bottom error, interior noise, worst frame,
     speeds (`validation.hydrostatic_errors`)."""
-    from jaxmps import validation
+    from jaxmps.post import validation
 
     return {"hydrostatic": validation.hydrostatic_errors(result)}

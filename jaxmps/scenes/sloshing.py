@@ -37,7 +37,7 @@ def sloshing(
     **options,
 ) -> Scene:
     """A tank `length` long filled to `depth`, walls `height` high (default 2 depth), moved by
-    `motion` (jaxmps.motion.Sway/Heave/Pitch/Sampled, or None).
+    `motion` (jaxmps.core.motion.Sway/Heave/Pitch/Sampled, or None).
 
     initial_wave = A starts the first sloshing mode with amplitude A, eta(x, t) =
     A cos(pi x / L) sin(omega1 t): the surface is flat at t = 0 and the particles carry the

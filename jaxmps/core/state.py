@@ -50,7 +50,7 @@ class Params:
     [kg/m^3]; nu: kinematic viscosity [m^2/s]; gamma: relaxation of the number-density PPE
     source (1 in Koshizuka & Oka 1996, 0.2 in the textbook sample code); shift_coefficient:
     C of the particle shifting (shifting.py; used only when Config.shifting is on); motion:
-    the tank motion (`jaxmps.motion`, a pytree of differentiable numbers) or None for a
+    the tank motion (`jaxmps.core.motion`, a pytree of differentiable numbers) or None for a
     fixed tank.
     """
 

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxmps.config import DUMMY  # noqa: E402
+from jaxmps.core.config import DUMMY  # noqa: E402
 
 
 def snapshots(result, path: str, n: int = 4) -> str:
@@ -80,7 +80,7 @@ def front_plot(runs: list[tuple[str, dict]], data: np.ndarray, path: str) -> str
 def probe_plot(result, path: str, reference: dict | None = None) -> str:
     """Probe histories (pressure gauges in one panel, level gauges in another), with optional
     reference data {probe name: (time, value, label)} on the same axes."""
-    from jaxmps.probes import PressureProbe
+    from jaxmps.core.probes import PressureProbe
 
     probes = result.config.get("probes", [])
     kinds = {p["name"]: p["type"] for p in probes}

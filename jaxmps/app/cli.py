@@ -17,9 +17,9 @@ import time
 
 import jax
 
-from jaxmps import casefile
-from jaxmps.casefile import CONFIG_KEYS, DEFAULT_T_END, CaseError
-from jaxmps.presets import PARAM_KEYS, PRESETS
+from jaxmps.app import casefile
+from jaxmps.app.casefile import CONFIG_KEYS, DEFAULT_T_END, CaseError
+from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
 INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT)
 
@@ -79,8 +79,8 @@ def sloshing_defaults(overrides: dict) -> dict:
     """CLI sloshing: a sway at the first natural period unless told otherwise
     (--set amplitude=, period=, ramp=), with pressure gauges on both walls and at the
     bottom and level gauges at both walls."""
-    from jaxmps.motion import Sway
-    from jaxmps.probes import LevelProbe, PressureProbe
+    from jaxmps.core.motion import Sway
+    from jaxmps.core.probes import LevelProbe, PressureProbe
     from jaxmps.scenes import natural_frequency
 
     o = dict(overrides)
@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     if args.save_interval is not None:
         if args.save_every is not None:
             raise SystemExit("give --save-every (steps) or --save-interval (seconds), not both")
-        from jaxmps.simulate import steps_in
+        from jaxmps.driver.simulate import steps_in
 
         try:
             save_every = steps_in(args.save_interval, float(scene.params.dt))
@@ -187,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
 def resume(args: argparse.Namespace) -> int:
     """`jaxmps run --resume DIR`: rebuild the scene from the case stored in DIR/result.h5 and
     continue from its last complete frame."""
-    from jaxmps import io
+    from jaxmps.driver import io
 
     if args.scene:
         raise SystemExit("give either a scene / case file or --resume DIR, not both")
@@ -224,8 +224,10 @@ def resume(args: argparse.Namespace) -> int:
 
 
 def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
-    from jaxmps import io, plotting, scenes
-    from jaxmps.simulate import SimulationError, simulate
+    from jaxmps import scenes
+    from jaxmps.driver import io
+    from jaxmps.driver.simulate import SimulationError, simulate
+    from jaxmps.post import plotting
 
     os.makedirs(out, exist_ok=True)
     c = scene.config
@@ -318,7 +320,7 @@ def _cache_summary(args: argparse.Namespace) -> dict | None:
     programs written to it, compile seconds saved (None with --no-cache)."""
     if args.no_cache:
         return None
-    from jaxmps import compile_cache
+    from jaxmps.driver import compile_cache
 
     now = compile_cache.statistics()
     counts = {k: now[k] - args.cache_counts[k] for k in now}  # this command's only
@@ -335,8 +337,8 @@ def _result_path(path: str) -> str:
 
 def animate_command(args: argparse.Namespace) -> int:
     """`jaxmps animate RESULT`: an MP4 (ffmpeg) or GIF of the particles."""
-    from jaxmps import io
-    from jaxmps.animate import animate
+    from jaxmps.driver import io
+    from jaxmps.post.animate import animate
 
     result = io.load(_result_path(args.result))
     try:
@@ -350,7 +352,9 @@ def animate_command(args: argparse.Namespace) -> int:
 def plot_command(args: argparse.Namespace) -> int:
     """`jaxmps plot RESULT`: snapshots, diagnostics, probe histories with the case's
     experiment records, and the dam-break front."""
-    from jaxmps import io, plotting, scenes
+    from jaxmps import scenes
+    from jaxmps.driver import io
+    from jaxmps.post import plotting
 
     path = _result_path(args.result)
     result = io.load(path)
@@ -388,10 +392,10 @@ def _parse_fit(items: list[str]) -> dict:
 
 
 def calibrate_command(args: argparse.Namespace) -> int:
-    """`jaxmps calibrate CASE --fit KEY=LO:HI`: `jaxmps.calibrate_case` on the case the
+    """`jaxmps calibrate CASE --fit KEY=LO:HI`: `jaxmps.app.calibrate_case` on the case the
     arguments name; prints its summary (or one line per probe and the fitted values)."""
-    from jaxmps.calibrate import CalibrationError
-    from jaxmps.calibrate_case import calibrate_case
+    from jaxmps.app.calibrate import CalibrationError
+    from jaxmps.app.calibrate_case import calibrate_case
 
     case, name = case_for_args(args)
     fit = _parse_fit(args.fit or [])
@@ -440,7 +444,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     # the command owns its process: float64 scenes are the default, so x64 is on from the
-    # start (jaxmps.precision would otherwise switch it on, with a notice, at the first scene)
+    # start (jaxmps.core.precision would otherwise switch it on, with a notice, at the first scene)
     jax.config.update("jax_enable_x64", True)
     parser = argparse.ArgumentParser(prog="jaxmps", description="2D MPS free-surface flow on JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -528,7 +532,7 @@ def main(argv: list[str] | None = None) -> int:
     c.set_defaults(func=calibrate_command)
     args = parser.parse_args(argv)
     if hasattr(args, "no_cache"):  # before anything compiles
-        from jaxmps import compile_cache
+        from jaxmps.driver import compile_cache
 
         if args.no_cache:  # also a cache JAX_COMPILATION_CACHE_DIR would name
             compile_cache.disable()
@@ -539,7 +543,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"error: {exc}", file=sys.stderr)
                 return 1
             args.cache_counts = compile_cache.statistics()
-    from jaxmps import io
+    from jaxmps.driver import io
 
     try:
         rc = args.func(args)

@@ -22,14 +22,16 @@ the capacities.
 
 from __future__ import annotations
 
+import functools
+import operator
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxmps import fusion
-from jaxmps.config import Config
-from jaxmps.flags import Flag
+from jaxmps.core import fusion
+from jaxmps.core.config import Config
+from jaxmps.core.flags import Flag
 
 
 class NeighborTable(NamedTuple):
@@ -108,7 +110,7 @@ def parked(config: Config, position: jnp.ndarray) -> jnp.ndarray:
 def escaped_too_many(config: Config, outside: jnp.ndarray) -> jnp.ndarray:
     """Whether the particles outside the grid stop the run: a wall or dummy particle, or more
     fluid particles than Config.escape_limit of the fluid (fewer are parked: step.py)."""
-    limit = int(config.escape_limit * config.n_fluid)
+    limit = int(config.limits.escape_limit * config.n_fluid)
     fluid = jnp.sum(outside[: config.n_fluid], dtype=jnp.int32)
     return (fluid > limit) | jnp.any(outside[config.n_fluid :])
 
@@ -124,7 +126,7 @@ def build(
     stencil = config.stencil
     caps = config.row_capacities()
     widest = max(2 * h + 1 for _, h in stencil)
-    k_max = config.max_neighbors
+    k_max = config.capacity.max_neighbors
     r2 = config.search_radius**2
 
     cell, outside = cell_coordinates(config, position)
@@ -188,7 +190,7 @@ def build(
     # lax.map runs a remainder block as a separate vmap, which can cost more than the rest of
     # the search (docs/decisions.md)
     n = config.n_active
-    blocks = -(-n // config.block_size)
+    blocks = -(-n // config.search.block_size)
     batch = -(-n // blocks)
     ids = jnp.minimum(jnp.arange(blocks * batch, dtype=jnp.int32), n - 1)
     index, mask, count, row_need, row_overflow = jax.tree_util.tree_map(
@@ -220,9 +222,9 @@ def near_table(
     `position`, every pair now closer than re_density l0 was closer than r_n there. With
     Kn = K it is the table itself. A row with more than Kn keeps its first Kn (the caller
     flags Flag.NEAR_OVERFLOW from near_count: nothing is dropped silently)."""
-    rx = fusion.take(position[:, 0], index) - position[: index.shape[0], None, 0]
-    ry = fusion.take(position[:, 1], index) - position[: index.shape[0], None, 1]
-    near = mask & (rx * rx + ry * ry < config.near_radius**2)
+    n = index.shape[0]
+    r = [fusion.take(position[:, k], index) - position[:n, None, k] for k in range(config.dim)]
+    near = mask & (functools.reduce(operator.add, [rk * rk for rk in r]) < config.near_radius**2)
     count = jnp.sum(near, axis=1, dtype=jnp.int32)
     k, kn = index.shape[1], config.near_columns
     if kn >= k:

@@ -8,7 +8,7 @@ from importlib import resources
 
 import numpy as np
 
-from jaxmps.config import FLUID
+from jaxmps.core.config import FLUID
 
 
 def martin_moyce() -> np.ndarray:

@@ -3,7 +3,7 @@
 Every array of a step has a static shape: the particles one row range of the search stencil
 may hold (`row_capacity`), the neighbours of a particle (`max_neighbors`, K), the near table's
 columns (`near_neighbors`) and a PPE row's couplings (`ppe_neighbors`). A step never drops
-what does not fit: it raises the capacity's flag (`jaxmps.flags`) and reports the need it saw.
+what does not fit: it raises the capacity's flag (`jaxmps.core.flags`) and reports the need it saw.
 
 - `size`: from a scene's initial state, with margins (every scene does this);
 - `grow`: after an overflow, from the need seen (the driver then runs the chunk again);
@@ -20,12 +20,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import neighbors
-from jaxmps.config import OPTIONAL_CAPACITIES, Config
-from jaxmps.flags import CAPACITY, Flag, describe
-from jaxmps.rollout import run_steps
-from jaxmps.state import Params, State
-from jaxmps.step import Diagnostics
+from jaxmps.core import neighbors
+from jaxmps.core.config import OPTIONAL_CAPACITIES, Config
+from jaxmps.core.flags import CAPACITY, Flag, describe
+from jaxmps.core.state import Params, State
+from jaxmps.core.step import Diagnostics
+from jaxmps.driver.rollout import run_steps
 
 
 def size(
@@ -52,7 +52,7 @@ def size(
     _, stats = search(probe, jnp.asarray(position))
     assert int(stats.flags) == 0, describe(int(stats.flags))
     _, coupled = search(
-        probe.replace(skin=0.0, re_density=config.re_laplacian), jnp.asarray(position)
+        probe.replace(skin=0.0, re_density=config.method.re_laplacian), jnp.asarray(position)
     )
     # a stencil row of the fine link holds ~9 particles on the lattice, and the first
     # disorder of a flow doubles that in some row (the sun dam break: 9 -> 18 by t = 0.02 s,
@@ -88,7 +88,7 @@ def grow(config: Config, flags: int, diag: Diagnostics) -> Config:
             if name == "ppe_neighbors":
                 changes[name] = max(math.ceil(1.2 * seen) + 1, config.ppe_columns + 1)
             else:  # near_neighbors may be None (the table itself): its columns in use
-                current = config.near_columns if name == "near_neighbors" else getattr(config, name)
+                current = config.near_columns if name == "near_neighbors" else config.setting(name)
                 changes[name] = max(math.ceil(1.25 * seen), math.ceil(1.5 * current))
     return config.replace(**changes)
 
@@ -121,7 +121,7 @@ def fit(
             sized = {
                 name: math.ceil(margin * int(np.max(np.asarray(getattr(diag, seen_in))))) + 1
                 for _, seen_in, name in GROWN
-                if name not in OPTIONAL_CAPACITIES or getattr(config, name) is not None
+                if name not in OPTIONAL_CAPACITIES or config.setting(name) is not None
             }
             return dataclasses.replace(scene, config=config.replace(**sized))
         config = grow(config, overflow, diag)

@@ -44,8 +44,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import fusion
-from jaxmps.config import Config
+from jaxmps.core import fusion
+from jaxmps.core.config import Config
 
 STENCIL = 3  # coarse couplings to offsets -1..1 in each direction (a 5 x 5 stencil takes the
 # same CG iterations with 25 rather than 9 gathers per V-cycle: docs/decisions.md)
@@ -72,13 +72,13 @@ class Hierarchy(NamedTuple):
 def grid_shapes(config: Config) -> tuple[tuple[int, int], ...]:
     """(ny, nx) of every grid level: cells of mg_cell l0, then halved (rounded up) until at
     most mg_coarsest cells remain."""
-    size = config.mg_cell * config.l0
+    size = config.ppe.mg_cell * config.l0
     nx, ny = (
         max(1, math.ceil((h - lo) / size))
         for lo, h in zip(config.domain_lo, config.domain_hi, strict=True)
     )
     shapes = [(ny, nx)]
-    while ny * nx > config.mg_coarsest and (ny > 1 or nx > 1):
+    while ny * nx > config.ppe.mg_coarsest and (ny > 1 or nx > 1):
         ny, nx = -(-ny // 2), -(-nx // 2)
         shapes.append((ny, nx))
     return tuple(shapes)
@@ -88,7 +88,7 @@ def particle_cells(config: Config, position: jnp.ndarray) -> jnp.ndarray:
     """Level-1 cell coordinates (n, 2) as (cy, cx), clipped into the grid."""
     ny, nx = grid_shapes(config)[0]
     lo = jnp.asarray(config.domain_lo, position.dtype)
-    c = jnp.floor((position - lo) / (config.mg_cell * config.l0))
+    c = jnp.floor((position - lo) / (config.ppe.mg_cell * config.l0))
     c = jnp.nan_to_num(c, nan=0.0, posinf=0.0, neginf=0.0).astype(jnp.int32)
     return jnp.stack([jnp.clip(c[:, 1], 0, ny - 1), jnp.clip(c[:, 0], 0, nx - 1)], axis=1)
 
@@ -237,7 +237,7 @@ def _grid_vcycle(config: Config, h: Hierarchy, level: int, r: jnp.ndarray) -> jn
     stencil = h.stencils[level]
     if level == len(h.stencils) - 1:
         return (h.coarsest_inverse @ r.ravel()).reshape(r.shape)
-    omega, sweeps = config.mg_omega, config.mg_sweeps
+    omega, sweeps = config.ppe.mg_omega, config.ppe.mg_sweeps
     diag = _centre(stencil)
     x = omega * r / diag
     for _ in range(sweeps - 1):
@@ -246,7 +246,7 @@ def _grid_vcycle(config: Config, h: Hierarchy, level: int, r: jnp.ndarray) -> jn
     cy, cx = h.stencils[level + 1].shape[2:]
     ny, nx = r.shape
     rc = jnp.pad(res, ((0, 2 * cy - ny), (0, 2 * cx - nx))).reshape(cy, 2, cx, 2).sum((1, 3))
-    ec = config.mg_overcorrection * _grid_vcycle(config, h, level + 1, rc)
+    ec = config.ppe.mg_overcorrection * _grid_vcycle(config, h, level + 1, rc)
     x = x + jnp.repeat(jnp.repeat(ec, 2, axis=0), 2, axis=1)[:ny, :nx]
     for _ in range(sweeps):
         x = x + omega * (r - grid_apply(stencil, x)) / diag
@@ -263,12 +263,12 @@ def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray)
     the small coarse vector) instead of a second matvec with A.
     """
     ny, nx = h.stencils[0].shape[2:]
-    omega = config.mg_omega
+    omega = config.ppe.mg_omega
     x = omega * r / diagonal
     res = r - matvec(x)
     rc = jax.ops.segment_sum(res, h.cell, num_segments=ny * nx + 1, mode=fusion.IN_BOUNDS)
     rc = rc[:-1].reshape(ny, nx)
-    ec = config.mg_overcorrection * _grid_vcycle(config, h, 0, rc)
+    ec = config.ppe.mg_overcorrection * _grid_vcycle(config, h, 0, rc)
     padded = jnp.pad(ec, _R).ravel()
     # P e is the centre gather of A P e, zero on Dirichlet rows (rather than one more gather
     # from a concatenated copy of e; the same values up to the compiler's contraction of

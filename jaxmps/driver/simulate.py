@@ -25,12 +25,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import capacities, io
-from jaxmps.flags import ADVICE, CAPACITY, FATAL, Flag, describe
-from jaxmps.io import Result
-from jaxmps.rollout import run_chunk
-from jaxmps.step import first_carry
-from jaxmps.timestep import check_time_step
+from jaxmps.core.flags import ADVICE, CAPACITY, FATAL, Flag, describe
+from jaxmps.core.step import first_carry
+from jaxmps.core.timestep import check_time_step
+from jaxmps.driver import capacities, io
+from jaxmps.driver.io import Result
+from jaxmps.driver.rollout import run_chunk
 
 
 class SimulationError(RuntimeError):
@@ -120,16 +120,16 @@ class _Warnings:
         if flags & Flag.CG_NOT_CONVERGED and "cg" not in self.given:
             self.given.add("cg")
             warnings.warn(
-                f"PPE solve did not converge within cg_maxiter={config.cg_maxiter} at some "
+                f"PPE solve did not converge within cg_maxiter={config.ppe.cg_maxiter} at some "
                 f"step before t = {float(diag.time[-1]):.4g} s (worst residual "
                 f"{float(diag.cg_residual.max()):.2e}); raise cg_maxiter",
                 stacklevel=3,
             )
         courant = float(diag.courant.max())
-        if courant > config.courant_limit and "courant" not in self.given:
+        if courant > config.limits.courant_limit and "courant" not in self.given:
             self.given.add("courant")
             warnings.warn(
-                f"Courant number reached {courant:.3f} > {config.courant_limit} near "
+                f"Courant number reached {courant:.3f} > {config.limits.courant_limit} near "
                 f"t = {float(diag.time[-1]):.4g} s",
                 stacklevel=3,
             )

@@ -30,12 +30,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps import boundary, neighbors, operators, pressure, probes, shifting
-from jaxmps.config import Config
-from jaxmps.flags import Flag
-from jaxmps.neighbors import NeighborTable
-from jaxmps.operators import Pairs
-from jaxmps.state import Params, State
+from jaxmps.core import boundary, neighbors, operators, pressure, probes, shifting
+from jaxmps.core.config import Config
+from jaxmps.core.flags import Flag
+from jaxmps.core.neighbors import NeighborTable
+from jaxmps.core.operators import Pairs
+from jaxmps.core.state import Params, State
 
 
 class Diagnostics(NamedTuple):
@@ -78,9 +78,11 @@ def first_solver(config: Config, state: State) -> _Solver:
     """Before any solve only the state's pressure is known (clipped at 0 for classic MPS),
     and no preconditioner (a placeholder, built at the first solve)."""
     p = jax.lax.stop_gradient(state.pressure[: config.n_active])
-    reused = config.multigrid and config.mg_reuse > 1
+    reused = config.multigrid and config.ppe.mg_reuse > 1
     built = pressure.empty_preconditioner(config, p.dtype) if reused else None
-    return _Solver(p, p, jnp.asarray(0, jnp.int32), built, jnp.asarray(config.mg_reuse, jnp.int32))
+    return _Solver(
+        p, p, jnp.asarray(0, jnp.int32), built, jnp.asarray(config.ppe.mg_reuse, jnp.int32)
+    )
 
 
 def _start(solver: _Solver) -> jnp.ndarray:
@@ -107,9 +109,9 @@ def _preconditioner(
     if not config.multigrid:
         return None, solver
     system = jax.lax.stop_gradient(system)
-    if config.mg_reuse == 1:
+    if config.ppe.mg_reuse == 1:
         return pressure.build_preconditioner(config, system), solver
-    fresh = (solver.age >= config.mg_reuse) | jnp.any(
+    fresh = (solver.age >= config.ppe.mg_reuse) | jnp.any(
         system.dirichlet != solver.built.system.dirichlet
     )
     built = jax.lax.cond(
@@ -144,7 +146,13 @@ def _ahead(config: Config, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
     it the projection only brings x_o nearer to x; x outside stops the run)."""
     nf = config.n_fluid
     u_max = jnp.max(jnp.sqrt(operators.dot(u[:nf], u[:nf])))
-    tau = config.search_lead * 0.5 * config.skin * config.l0 / jnp.where(u_max > 0, u_max, 1.0)
+    tau = (
+        config.search.search_lead
+        * 0.5
+        * config.search.skin
+        * config.l0
+        / jnp.where(u_max > 0, u_max, 1.0)
+    )
     margin = 1e-4 * config.l0
     lo = jnp.asarray(config.domain_lo, x.dtype)
     hi = lo + config.cell_size * jnp.asarray(config.grid_shape, x.dtype) - margin
@@ -156,7 +164,7 @@ def _search(config: Config, x: jnp.ndarray, u: jnp.ndarray | None = None) -> _Se
     (Config.search_lead): exact while every particle stays within skin/2 of where it was
     searched, so a particle moving straight keeps it (1 + search_lead) times as long."""
     with jax.named_scope("search"):
-        origin = x if u is None or config.search_lead == 0 else _ahead(config, x, u)
+        origin = x if u is None or config.search.search_lead == 0 else _ahead(config, x, u)
         table, stats = neighbors.build(config, origin, actual=x)
     return _Search(
         table, origin, stats.flags, stats.max_count, stats.max_row, stats.max_near, jnp.asarray(1)
@@ -177,7 +185,9 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Sea
             rebuilt=s.rebuilt + 1,
         )
 
-    return jax.lax.cond(_max_shift(config, x, s.origin) > 0.5 * config.skin, again, lambda: s)
+    return jax.lax.cond(
+        _max_shift(config, x, s.origin) > 0.5 * config.search.skin, again, lambda: s
+    )
 
 
 def _push_pairs(
@@ -211,12 +221,12 @@ def collide(
     with equal masses for fluid pairs and an immovable (infinite-mass) wall. Applied to all
     pairs at once; positions follow: x_i += dt du_i.
     """
-    e = config.collision_restitution
+    e = config.method.collision_restitution
 
     def impulse(dist, v_n, share):
         return jnp.where(v_n > 0, (1.0 + e) * share * v_n, 0.0)
 
-    radius = config.collision_distance * config.l0
+    radius = config.method.collision_distance * config.l0
     return _push_pairs(config, p, position, velocity, dt, radius, impulse)
 
 
@@ -238,7 +248,7 @@ def stabilise(
     safeguard it acts on pairs at rest too, and its repulsion comes from the distance
     itself: the paper's stabilising force in place of the minimum-pressure repulsion.
     """
-    target = config.ds_distance * config.l0
+    target = config.method.ds_distance * config.l0
 
     def deficit(dist, v_n, share):  # v_n = -(separation velocity)
         return share * jnp.maximum((target - dist) / dt + v_n, 0.0)
@@ -263,7 +273,7 @@ def _divergence_velocity(config: Config, params: Params, state: State, u_star: j
     dt f a second time, as the fluid's approach to the wall: at rest, the velocity term then
     carried several times the hydrostatic field, against a density term of the opposite sign
     (docs/decisions.md)."""
-    if config.wall_condition != "neumann" or config.n_dummy == 0:
+    if config.method.wall_condition != "neumann" or config.n_dummy == 0:
         return u_star
     nf = config.n_fluid
     tank = boundary.wall_body_force(params, state.position[nf:], state.time)
@@ -308,7 +318,7 @@ def advance(
     search = _refresh(config, search, x_star, u_star)
 
     # 3. collision safeguard
-    if config.collision:
+    if config.method.collision:
         with jax.named_scope("collision"):
             near_star = operators.pairs(config, x_star, search.table, near=True)
             x_star, u_star = collide(config, near_star, x_star, u_star, dt)
@@ -321,8 +331,8 @@ def advance(
 
         # 4. number density and free surface
         n_star = operators.number_density(near_star)
-        surface = n_star < config.surface_beta * config.n0
-        if config.free_surface == "ghost":  # surface rows keep their unknown (config.py)
+        surface = n_star < config.method.surface_beta * config.n0
+        if config.method.free_surface == "ghost":  # surface rows keep their unknown (config.py)
             ghost = pressure.ghost_weight(config, pairs_star, surface)
             dirichlet = surface & (ghost <= 1e-3 * config.n0_laplacian)
             ghost = jnp.where(dirichlet, 0.0, ghost)
@@ -332,14 +342,16 @@ def advance(
 
     # 5. pressure
     with jax.named_scope("source"):
-        if config.source == "density":
+        if config.method.source == "density":
             source = pressure.density_source(config, params, n_star)
             if ghost_row is not None:
                 source = jnp.where(ghost_row, 0.0, source)
         else:
             near_n = operators.pairs(config, x0, table_n, near=True)
             n_ref = (
-                operators.number_density(near_n) if config.density_reference == "start" else n_star
+                operators.number_density(near_n)
+                if config.method.density_reference == "start"
+                else n_star
             )
             div_u = operators.divergence(
                 config, near_n, _divergence_velocity(config, params, state, u_star)
@@ -347,7 +359,7 @@ def advance(
             source = pressure.mixed_source(config, params, div_u, n_ref)
             if ghost_row is not None:  # the deficit of n on a surface row is its support's
                 source = jnp.where(ghost_row, -params.rho / params.dt * div_u, source)
-    neumann = config.wall_condition == "neumann" and config.n_dummy > 0
+    neumann = config.method.wall_condition == "neumann" and config.n_dummy > 0
     if neumann:
         with jax.named_scope("neumann"):
             offsets = boundary.dummy_offsets(config, params, x_star, state.time + dt)
@@ -366,10 +378,10 @@ def advance(
         built, solver = _preconditioner(config, system, solver)
         p_new, info = pressure.solve(config, system, _start(solver), built)
         solver = _remember(solver, p_new)
-        if config.clip_negative_pressure:
+        if config.method.clip_negative_pressure:
             p_new = jnp.maximum(p_new, 0.0)
         p_all = boundary.full_pressure(config, p_new, offsets) if neumann else p_new
-        if config.clip_negative_pressure:
+        if config.method.clip_negative_pressure:
             p_all = jnp.maximum(p_all, 0.0)
 
     # 6. pressure correction
@@ -382,7 +394,7 @@ def advance(
         speed = jnp.sqrt(operators.dot(velocity[:nf], velocity[:nf]))
         u_max = jnp.max(speed)
 
-    if config.dynamic_stabilisation:
+    if config.method.dynamic_stabilisation:
         with jax.named_scope("stabilise"):
             search = _refresh(config, search, position, velocity)
             near_ds = operators.pairs(config, position, search.table, near=True)
@@ -391,7 +403,7 @@ def advance(
             u_max = jnp.max(speed)
 
     # 7. particle shifting
-    if config.shifting:
+    if config.method.shifting:
         with jax.named_scope("shifting"):
             search = _refresh(config, search, position, velocity)
             near_new = operators.pairs(config, position, search.table, near=True)
@@ -410,7 +422,7 @@ def advance(
     flags = (
         search.flags
         | jnp.where(finite, 0, Flag.NONFINITE)
-        | jnp.where(displacement > 0.5 * config.skin, Flag.SKIN_EXCEEDED, 0)
+        | jnp.where(displacement > 0.5 * config.search.skin, Flag.SKIN_EXCEEDED, 0)
         | jnp.where(info.residual > 10 * config.tolerance, Flag.CG_NOT_CONVERGED, 0)
         | jnp.where(system.needed > config.ppe_columns, Flag.PPE_OVERFLOW, 0)
     ).astype(jnp.int32)

@@ -37,9 +37,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import fusion, kernels, operators
-from jaxmps.config import Config
-from jaxmps.operators import Pairs
+from jaxmps.core import fusion, kernels, operators
+from jaxmps.core.config import Config
+from jaxmps.core.operators import Pairs
 
 
 def wall_topology(
@@ -114,7 +114,7 @@ def neumann_couplings(
     rho f_w at the wall particles.
     """
     na, nf = config.n_active, config.n_fluid
-    re = config.re_laplacian * config.l0
+    re = config.method.re_laplacian * config.l0
     target = mapped_index(config, p.index)
     c_full = jnp.concatenate([jnp.zeros(na, offsets.dtype), offsets])
     w = p.w_laplacian

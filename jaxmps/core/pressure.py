@@ -27,10 +27,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps import fusion, multigrid, neighbors, operators
-from jaxmps.config import Config
-from jaxmps.operators import Pairs
-from jaxmps.state import Params
+from jaxmps.core import fusion, multigrid, neighbors, operators
+from jaxmps.core.config import Config
+from jaxmps.core.operators import Pairs
+from jaxmps.core.state import Params
 
 
 class PPE(NamedTuple):
@@ -101,9 +101,8 @@ def ghost_weight(config: Config, p: Pairs, surface: jnp.ndarray) -> jnp.ndarray:
     Wall particles keep the Dirichlet row (walls above the water)."""
     nf = config.n_fluid
     w = p.w_laplacian[:nf]
-    mx = -jnp.sum(w * p.rx[:nf], axis=1)
-    my = -jnp.sum(w * p.ry[:nf], axis=1)
-    a = 2.0 / config.l0 * jnp.sqrt(mx * mx + my * my)
+    m = [-jnp.sum(w * r[:nf], axis=1) for r in p.r]
+    a = 2.0 / config.l0 * jnp.sqrt(operators.total(mk * mk for mk in m))
     a = jnp.where(surface[:nf], a, 0.0)
     return jnp.zeros(config.n_active, a.dtype).at[:nf].set(a)
 
@@ -136,7 +135,7 @@ def assemble(
         target, weight, constant = neumann
         w = coef * weight
         extra = coef * constant
-    shift = config.compressibility * params.rho / params.dt**2
+    shift = config.method.compressibility * params.rho / params.dt**2
     if ghost is not None:
         shift = shift + coef * ghost
     diagonal = jnp.where(dirichlet, 1.0, jnp.sum(w, axis=1) + shift)
@@ -241,7 +240,7 @@ def jax_cg(
 
 class Preconditioner(NamedTuple):
     """The multigrid preconditioner: the system it was built from (its couplings and diagonal
-    smooth on the particle level) and its hierarchy (jaxmps.multigrid). It is a fixed
+    smooth on the particle level) and its hierarchy (jaxmps.core.multigrid). It is a fixed
     symmetric positive definite operator whichever step's system built it, so a rollout may
     reuse it while the unknowns stay the same (Config.mg_reuse, step.py); CG converges to
     the current system's solution either way, only the iteration count depends on it."""
@@ -275,7 +274,7 @@ def empty_preconditioner(config: Config, dtype) -> Preconditioner:
 
 
 def preconditioner(config: Config, system: PPE, built: Preconditioner | None = None) -> Callable:
-    """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.multigrid) of
+    """r -> M r for CG: Jacobi, M = D^-1, or one multigrid V-cycle (jaxmps.core.multigrid) of
     `built` (by default built from `system`), both fixed symmetric positive definite
     operators built from a non-differentiated system."""
     if not config.multigrid:
@@ -304,13 +303,13 @@ def solve(
     tol = config.tolerance
     x0 = jax.lax.stop_gradient(jnp.where(system.dirichlet, 0.0, x0))
     precondition = preconditioner(config, jax.lax.stop_gradient(system), built)
-    cg = jax_cg if config.solver == "jax" else pcg
+    cg = jax_cg if config.ppe.solver == "jax" else pcg
 
     def run(matvec, b):
-        return cg(matvec, b, x0, precondition, tol, config.cg_maxiter)
+        return cg(matvec, b, x0, precondition, tol, config.ppe.cg_maxiter)
 
     def run_adjoint(matvec, b):  # the adjoint variable has other units: start from zero
-        return cg(matvec, b, jnp.zeros_like(b), precondition, tol, config.cg_maxiter)
+        return cg(matvec, b, jnp.zeros_like(b), precondition, tol, config.ppe.cg_maxiter)
 
     return jax.lax.custom_linear_solve(
         lambda x: apply(system, x),

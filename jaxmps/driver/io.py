@@ -40,7 +40,7 @@ from importlib.metadata import version
 import h5py
 import numpy as np
 
-from jaxmps.config import CAPACITIES
+from jaxmps.core.config import CAPACITIES
 
 FRAME_FIELDS = ("position", "velocity", "pressure")
 

@@ -33,8 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxmps.rollout import rollout
-from jaxmps.state import Params
+from jaxmps.core.state import Params
+from jaxmps.driver.rollout import rollout
 
 
 class CalibrationError(RuntimeError):

@@ -7,9 +7,9 @@ import functools
 import jax
 import numpy as np
 
-from jaxmps.config import Config
-from jaxmps.state import Params, State
-from jaxmps.step import Carry, Diagnostics, first_carry, rollout_steps, scan_steps
+from jaxmps.core.config import Config
+from jaxmps.core.state import Params, State
+from jaxmps.core.step import Carry, Diagnostics, first_carry, rollout_steps, scan_steps
 
 
 def _check_steps(n_steps, checkpoint, truncate) -> None:

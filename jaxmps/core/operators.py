@@ -1,4 +1,4 @@
-"""MPS differential operators over the neighbour table (Koshizuka & Oka 1996), d = 2.
+"""MPS differential operators over the neighbour table (Koshizuka & Oka 1996), in d dimensions.
 
 With r_ij = r_j - r_i and w_ij = w(|r_ij|):
     number density   n_i = sum_j w_ij                                        (re_density)
@@ -7,34 +7,35 @@ With r_ij = r_j - r_i and w_ij = w(|r_ij|):
                      with p^_i = min(p_i, p_j over j in the support): the minimum-pressure form
                      that keeps the pairwise force repulsive (re_density)
     divergence       <div u>_i = d / n0 * sum_j (u_j - u_i) . r_ij / |r_ij|^2 w_ij
+
+d is the number of components of the positions (`Config.dim`); the scenes are 2-D.
 """
 
 from __future__ import annotations
 
+import functools
+import operator
 from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxmps import fusion, kernels
-from jaxmps.config import Config
-from jaxmps.neighbors import NeighborTable
-
-DIM = 2
+from jaxmps.core import fusion, kernels
+from jaxmps.core.config import Config
+from jaxmps.core.neighbors import NeighborTable
 
 
 class Pairs(NamedTuple):
     """Pair geometry of the active rows at one set of positions, by component.
 
-    rx, ry (n_active, K): the components of r_ij = r_j - r_i; dist = |r_ij|; w_density,
+    r: the d components of r_ij = r_j - r_i, each (n_active, K); dist = |r_ij|; w_density,
     w_laplacian: weights (zero on padded columns); active: the neighbour j is fluid or wall
     (has a pressure unknown). Each field is one (n_active, K) plane: XLA:CPU gathers and
-    reduces scalar planes faster than an (n_active, K, 2) block, whose minor axis of 2 its
+    reduces scalar planes faster than an (n_active, K, d) block, whose short minor axis its
     vector loops handle badly (docs/decisions.md).
     """
 
     index: jnp.ndarray
-    rx: jnp.ndarray
-    ry: jnp.ndarray
+    r: tuple[jnp.ndarray, ...]
     dist: jnp.ndarray
     w_density: jnp.ndarray
     w_laplacian: jnp.ndarray
@@ -46,26 +47,30 @@ def difference(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
     return fusion.take(f, index) - f[: index.shape[0], None]
 
 
+def total(terms) -> jnp.ndarray:
+    """t_0 + t_1 + ... in this order (no leading zero: bit-identical to the written sum)."""
+    return functools.reduce(operator.add, terms)
+
+
 def dot(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
-    """a . b per row of two (..., 2) arrays, written as a_x b_x + a_y b_y: the same sum as
-    jnp.sum(a * b, axis=-1), which XLA:CPU runs as a slower reduction over a minor axis of 2.
-    Bit-identical."""
+    """a . b per row of two (..., d) arrays, written as a_x b_x + a_y b_y (+ ...): the same
+    sum as jnp.sum(a * b, axis=-1), which XLA:CPU runs as a slower reduction over a short
+    minor axis. Bit-identical."""
     ab = a * b
-    return ab[..., 0] + ab[..., 1]
+    return total(ab[..., k] for k in range(ab.shape[-1]))
 
 
 def along(p: Pairs, u: jnp.ndarray, n: int | None = None) -> jnp.ndarray:
-    """(u_j - u_i) . r_ij (n, K) of a vector field u (N, 2) over the first n rows of p."""
+    """(u_j - u_i) . r_ij (n, K) of a vector field u (N, d) over the first n rows of p."""
     index = p.index[:n]
     rows = index.shape[0]
-    du_x = difference(u[:, 0], index) * p.rx[:rows]
-    return du_x + difference(u[:, 1], index) * p.ry[:rows]
+    return total(difference(u[:, k], index) * r[:rows] for k, r in enumerate(p.r))
 
 
 def sum_along(p: Pairs, a: jnp.ndarray) -> jnp.ndarray:
-    """sum_j a_ij r_ij (n, 2) for pair coefficients a (n, K), over the first n rows of p."""
+    """sum_j a_ij r_ij (n, d) for pair coefficients a (n, K), over the first n rows of p."""
     n = a.shape[0]
-    return jnp.stack([jnp.sum(a * p.rx[:n], axis=1), jnp.sum(a * p.ry[:n], axis=1)], axis=1)
+    return jnp.stack([jnp.sum(a * r[:n], axis=1) for r in p.r], axis=1)
 
 
 def pairs(config: Config, position: jnp.ndarray, table: NeighborTable, near: bool = False) -> Pairs:
@@ -73,16 +78,15 @@ def pairs(config: Config, position: jnp.ndarray, table: NeighborTable, near: boo
     the whole table or (near=True) its near table: the neighbours within (re_density + skin)
     l0, all that the passes at re_density see (w_laplacian is then cut at that radius)."""
     index, mask = (table.near_index, table.near_mask) if near else (table.index, table.mask)
-    rx = difference(position[:, 0], index)
-    ry = difference(position[:, 1], index)
-    dist2 = rx * rx + ry * ry
+    r = tuple(difference(position[:, k], index) for k in range(position.shape[1]))
+    dist2 = total(rk * rk for rk in r)
     real = mask & (dist2 > 0)
     dist = jnp.sqrt(jnp.where(real, dist2, 1.0))
     dist = jnp.where(real, dist, 0.0)
-    w_n = kernels.weight(dist, config.re_density * config.l0)
-    w_l = kernels.weight(dist, config.re_laplacian * config.l0)
+    w_n = kernels.weight(dist, config.method.re_density * config.l0)
+    w_l = kernels.weight(dist, config.method.re_laplacian * config.l0)
     active = mask & (index < config.n_active)
-    return Pairs(index, rx, ry, dist, w_n, w_l, active)
+    return Pairs(index, r, dist, w_n, w_l, active)
 
 
 def number_density(p: Pairs) -> jnp.ndarray:
@@ -92,11 +96,11 @@ def number_density(p: Pairs) -> jnp.ndarray:
 
 def laplacian_coefficient(config: Config) -> float:
     """2d / (lambda0 n0) for the Laplacian radius."""
-    return 2.0 * DIM / (config.lambda0 * config.n0_laplacian)
+    return 2.0 * config.dim / (config.lambda0 * config.n0_laplacian)
 
 
 def laplacian(config: Config, p: Pairs, f: jnp.ndarray) -> jnp.ndarray:
-    """<lap f>_i = 2d/(lambda0 n0) sum_j (f_j - f_i) w_ij for f of shape (N,) or (N, 2)."""
+    """<lap f>_i = 2d/(lambda0 n0) sum_j (f_j - f_i) w_ij for f of shape (N,) or (N, d)."""
     if f.ndim == 2:
         return jnp.stack([laplacian(config, p, f[:, k]) for k in range(f.shape[1])], axis=1)
     return laplacian_coefficient(config) * jnp.sum(difference(f, p.index) * p.w_laplacian, axis=1)
@@ -109,7 +113,7 @@ def _inverse_dist2(p: Pairs) -> jnp.ndarray:
 def divergence(config: Config, p: Pairs, u: jnp.ndarray) -> jnp.ndarray:
     """<div u>_i = d/n0 sum_j (u_j - u_i) . r_ij / |r_ij|^2 w_ij (re_density)."""
     s = along(p, u) * _inverse_dist2(p) * p.w_density
-    return DIM / config.n0 * jnp.sum(s, axis=1)
+    return config.dim / config.n0 * jnp.sum(s, axis=1)
 
 
 def pressure_gradient(
@@ -130,4 +134,4 @@ def pressure_gradient(
     if air is not None:
         p_min = jnp.where(air, jnp.minimum(p_min, 0.0), p_min)
     coef = jnp.where(use, (pj - p_min[:, None]) * _inverse_dist2(p) * p.w_density, 0.0)
-    return DIM / config.n0 * sum_along(p, coef)
+    return config.dim / config.n0 * sum_along(p, coef)

@@ -20,22 +20,22 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxmps import fusion, operators
-from jaxmps.config import Config
-from jaxmps.operators import Pairs
+from jaxmps.core import fusion, operators
+from jaxmps.core.config import Config
+from jaxmps.core.operators import Pairs
 
 
 def shift(
     config: Config, p: Pairs, surface: jnp.ndarray, u_max: jnp.ndarray, coefficient, dt
 ) -> jnp.ndarray:
-    """The shift dr (n_fluid, 2) of the fluid particles, from pairs at their current positions."""
+    """The shift dr (n_fluid, d) of the fluid particles, from pairs at their current positions."""
     nf = config.n_fluid
     dist = p.dist[:nf]
-    near = (dist > 0) & (dist < config.re_density * config.l0)
+    near = (dist > 0) & (dist < config.method.re_density * config.l0)
     safe = jnp.where(near, dist, 1.0)
     count = jnp.sum(near, axis=1)
     rbar = jnp.sum(jnp.where(near, dist, 0.0), axis=1) / jnp.maximum(count, 1)
-    # r_ij = r_i - r_j = -(pairs.rx, pairs.ry)
+    # r_ij = r_i - r_j = -pairs.r
     push = -operators.sum_along(p, jnp.where(near, 1.0 / safe**3, 0.0))
     dr = coefficient * (rbar**2 * u_max * dt)[:, None] * push
     # near the surface: tangential part only
@@ -47,7 +47,7 @@ def shift(
     normal = outward / jnp.where(o2 > 0, jnp.sqrt(jnp.where(o2 > 0, o2, 1.0)), 1.0)[:, None]
     tangential = dr - operators.dot(dr, normal)[:, None] * normal
     dr = jnp.where(near_surface[:, None], tangential, dr)
-    limit = config.shift_limit * config.l0
+    limit = config.method.shift_limit * config.l0
     size2 = operators.dot(dr, dr)
     too_far = size2 > limit**2
     dr = dr * jnp.where(too_far, limit / jnp.sqrt(jnp.where(too_far, size2, 1.0)), 1.0)[:, None]

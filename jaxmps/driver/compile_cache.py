@@ -10,7 +10,7 @@ Only the compile is skipped: the program is still traced and lowered, and the ex
 the one XLA built, so results are identical.
 
 The CLI enables it by default (`jaxmps run --no-cache` to switch it off, `--cache-dir DIR`
-or JAXMPS_CACHE_DIR to move it); from Python call `jaxmps.compile_cache.enable()` before the
+or JAXMPS_CACHE_DIR to move it); from Python call `jaxmps.driver.compile_cache.enable()` before the
 first compile. The directory grows by ~0.3-1 MB per distinct program and is never pruned;
 delete it to reclaim the space. It is trusted input (JAX: whoever can write to it can run
 code in your process): `enable` creates it private (mode 0700) and refuses a directory that

@@ -14,13 +14,13 @@ import math
 
 import numpy as np
 
-from jaxmps.config import Config
-from jaxmps.state import Params
+from jaxmps.core.config import Config
+from jaxmps.core.state import Params
 
 
 def default_dt(config: Config, u_ref: float, nu: float) -> float:
-    """dt = min(C l0 / u_ref, 0.1 l0^2 / nu) with C = config.courant_limit."""
-    dt = config.courant_limit * config.l0 / u_ref
+    """dt = min(C l0 / u_ref, 0.1 l0^2 / nu) with C = config.limits.courant_limit."""
+    dt = config.limits.courant_limit * config.l0 / u_ref
     if nu > 0:
         dt = min(dt, viscous_dt_limit(config, nu))
     return dt
@@ -40,11 +40,11 @@ def check_time_step(config: Config, params: Params, u_ref: float) -> None:
         raise ValueError(f"dt must be > 0, got {dt}")
     courant = dt * u_ref / config.l0
     rounding = 4 * float(np.finfo(np.asarray(params.dt).dtype).eps)
-    if courant > config.courant_limit * (1 + max(rounding, 1e-9)):
+    if courant > config.limits.courant_limit * (1 + max(rounding, 1e-9)):
         raise ValueError(
-            f"dt = {dt:.3g} s gives a Courant number {courant:.3f} > {config.courant_limit} "
+            f"dt = {dt:.3g} s gives a Courant number {courant:.3f} > {config.limits.courant_limit} "
             f"(u_ref = {u_ref:.3g} m/s, l0 = {config.l0:.3g} m); use dt <= "
-            f"{config.courant_limit * config.l0 / u_ref:.3g} s or raise courant_limit"
+            f"{config.limits.courant_limit * config.l0 / u_ref:.3g} s or raise courant_limit"
         )
     limit = viscous_dt_limit(config, float(params.nu))
     if dt > limit:

@@ -6,7 +6,7 @@ callable from Python.
 
 The case's `[[experiment]]` records (those of the named probes, or all) are the data; the
 parameters in `fit` (Params paths or `time_offset`, each with its bounds) are fitted by Adam
-through the differentiable rollout (`jaxmps.calibrate`). Every probe with a record is
+through the differentiable rollout (`jaxmps.app.calibrate`). Every probe with a record is
 compared before and after the fit, so the probes not fitted are an independent check. Writes
 into `out`: history.json, summary.json, calibration.png and fitted.toml (the case with the
 fitted values).
@@ -22,10 +22,10 @@ from collections.abc import Callable
 import numpy as np
 import optax
 
-from jaxmps import casefile
-from jaxmps.calibrate import calibrate, check_fit, check_target, simulated_at
-from jaxmps.capacities import fit as fit_capacities
-from jaxmps.rollout import rollout
+from jaxmps.app import casefile
+from jaxmps.app.calibrate import calibrate, check_fit, check_target, simulated_at
+from jaxmps.driver.capacities import fit as fit_capacities
+from jaxmps.driver.rollout import rollout
 
 
 def _records(case, names: list[str], probes: list[str] | None, t_from: float, fit: dict):
@@ -129,7 +129,7 @@ def calibrate_case(
     }
     runs = {"before": scene.params, "after": result.params}
     errors, curves = _errors(scene, records, chosen, runs, offsets, n_steps, checkpoint, smooth)
-    from jaxmps import plotting  # matplotlib, only when a figure is drawn
+    from jaxmps.post import plotting  # matplotlib, only when a figure is drawn
 
     figure = plotting.calibration_plot(result.history, curves, os.path.join(out, "calibration.png"))
     fitted_case = casefile.write_case(

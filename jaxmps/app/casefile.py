@@ -1,6 +1,6 @@
 """Case files: a scene described in TOML, read with `tomllib` and written back.
 
-    method = "sun"               # a preset of jaxmps.presets
+    method = "sun"               # a preset of jaxmps.core.presets
     l0 = 0.0073                  # particle spacing [m] (default: the scene's)
     dt = 1e-4                    # time step [s] (default: Courant / viscous limit)
     t_end = 0.3                  # simulated time [s] (default: per scene)
@@ -49,8 +49,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import tomli_w
 
-from jaxmps.config import Config
-from jaxmps.presets import PARAM_KEYS, PRESETS
+from jaxmps.core.config import FLAT_KEYS
+from jaxmps.core.config import default as config_default
+from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
 DEFAULT_T_END = {
     "dam-break": 0.3,
@@ -62,9 +63,9 @@ DEFAULT_T_END = {
 }
 # Config fields a user may set (the rest are sizes and topology that the scene decides)
 CONFIG_KEYS = {
-    f.name
-    for f in dataclasses.fields(Config)
-    if f.name
+    key
+    for key in FLAT_KEYS
+    if key
     not in (
         "n_fluid",
         "n_wall",
@@ -144,7 +145,7 @@ def _check_number(where: str, key: str, v, positive: bool = False) -> float:
 
 
 def _check_config_value(key: str, v) -> None:
-    default = next(f.default for f in dataclasses.fields(Config) if f.name == key)
+    default = config_default(key)
     where = "[config]"
     if isinstance(default, bool):
         if not isinstance(v, bool):
@@ -391,8 +392,8 @@ def load_case(path: str | os.PathLike) -> Case:
 
 # ----------------------------------------------------------------------------- building
 def motion_object(spec: dict | None):
-    """A jaxmps.motion object from a [motion] table (None stays None)."""
-    from jaxmps.motion import Heave, Pitch, Sway
+    """A jaxmps.core.motion object from a [motion] table (None stays None)."""
+    from jaxmps.core.motion import Heave, Pitch, Sway
 
     if spec is None:
         return None
@@ -406,7 +407,7 @@ def motion_object(spec: dict | None):
 
 def probe_objects(specs: list | None) -> tuple | None:
     """Probe objects from [[probes]] tables (None: the scene's own probes)."""
-    from jaxmps.probes import LevelProbe, PressureProbe
+    from jaxmps.core.probes import LevelProbe, PressureProbe
 
     if specs is None:
         return None
@@ -509,7 +510,7 @@ def apply_fitted(case: Case, values: dict) -> Case:
 
 def motion_table(motion) -> dict | None:
     """A [motion] table from a Sway/Heave/Pitch object."""
-    from jaxmps.motion import Heave, Pitch, Sway
+    from jaxmps.core.motion import Heave, Pitch, Sway
 
     if motion is None:
         return None
@@ -525,7 +526,7 @@ def motion_table(motion) -> dict | None:
 
 def probe_table(probe) -> dict:
     """A [[probes]] table from a PressureProbe/LevelProbe (unset radius/width left out)."""
-    from jaxmps.probes import PressureProbe
+    from jaxmps.core.probes import PressureProbe
 
     if isinstance(probe, PressureProbe):
         out = {"type": "pressure", "name": probe.name, "x": float(probe.x), "y": float(probe.y)}

@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from jaxmps.config import DUMMY  # noqa: E402
+from jaxmps.core.config import DUMMY  # noqa: E402
 
 
 def default_format() -> str:

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import neighbors
-from jaxmps.config import Config
+from jaxmps.core import neighbors
+from jaxmps.core.config import Config
 
 
 @dataclass(frozen=True)

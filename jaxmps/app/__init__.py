@@ -1,0 +1,1 @@
+"""The application: the `jaxmps` command, TOML case files and calibration against records."""

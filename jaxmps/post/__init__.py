@@ -1,0 +1,1 @@
+"""Post-processing: measures against references, figures and animations of a result."""
