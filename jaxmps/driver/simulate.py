@@ -85,6 +85,27 @@ class _Record:
             return {}
         return {k: np.concatenate([p[k] for p in self.diagnostics]) for k in self.diagnostics[0]}
 
+    def result(self, scene, config, params, diagnostics, status, summary, case) -> Result:
+        """The run as a `Result`."""
+        return Result(
+            scene=scene.name,
+            times=np.asarray(self.frames["time"]),
+            positions=np.stack(self.frames["position"]),
+            velocities=np.stack(self.frames["velocity"]),
+            pressures=np.stack(self.frames["pressure"]),
+            kinds=scene.kinds,
+            diagnostics=diagnostics,
+            config=config.to_dict(),
+            params=params.to_dict(),
+            meta=scene.meta,
+            status=status,
+            summary=summary,
+            path=self.writer.path if self.writer else None,
+            probes=self.probe_series(diagnostics),
+            steps=np.asarray(self.frames["step"]),
+            case=case,
+        )
+
     def probe_series(self, diagnostics: dict) -> dict:
         width = len(self.probe_names)
         values = np.concatenate(self.probes) if self.probes else np.zeros((0, width))
@@ -207,11 +228,7 @@ def simulate(
             raise TypeError("give save_every (steps) or save_interval (seconds), not both")
         save_every = steps_in(save_interval, float(params.dt))
     writer, prior = _reopen(out, scene, params, save_every) if resume else (None, None)
-    if prior:
-        save_every = prior["save_every"]
-    n_total = max(1, math.ceil(t_end / float(params.dt) - 1e-9))
-    save_every = save_every or max(1, n_total // 50)
-    n_total = math.ceil(n_total / save_every) * save_every
+    save_every, n_total = _intervals(t_end, params, prior["save_every"] if prior else save_every)
     if out and not resume:
         path = os.path.join(out, "result.h5")
         writer = io.Writer(
@@ -225,32 +242,15 @@ def simulate(
     else:
         record.restore(prior)
         config, state, carry = _resumed(config, state, prior)
-    done = int(state.step)
-    timing = {"compile": 0.0, "run": 0.0}
-    compiled, regrows, status = {}, 0, "complete"
+    done, status = int(state.step), "complete"
+    chunks = _Chunks(params, save_every, max_regrow)
     once = _Warnings()
     bar = _progress_bar(progress, scene.name, n_total, done)
     try:
         while done < n_total:
-            if config not in compiled:
-                t0 = clock.perf_counter()
-                lowered = run_chunk.lower(config, params, state, carry, save_every)
-                compiled[config] = lowered.compile()
-                timing["compile"] += clock.perf_counter() - t0
-            t0 = clock.perf_counter()
-            new_state, new_carry, diag = compiled[config](params, state, carry)
-            diag = jax.tree_util.tree_map(np.asarray, diag)
-            timing["run"] += clock.perf_counter() - t0
-            flags = int(np.bitwise_or.reduce(diag.flags))
+            new_state, new_carry, diag, flags = chunks.run(config, state, carry)
             if flags & CAPACITY and not flags & FATAL:  # grow, recompile, redo the chunk
-                regrows += 1
-                if regrows > max_regrow:
-                    raise SimulationError(
-                        f"capacity still overflows after {max_regrow} regrowths "
-                        f"({config.capacities()}): particles are clustering; "
-                        "reduce dt or enable collisions"
-                    )
-                config = capacities.grow(config, flags, diag)
+                config = chunks.grow(config, flags, diag)
                 carry = first_carry(config, state)
                 continue
             _stop_if_fatal(diag, flags, done, record)
@@ -267,27 +267,56 @@ def simulate(
         if bar is not None:
             bar.close()
         diagnostics = record.all_diagnostics()
-        summary = _summary(scene, config, params, record, diagnostics, timing, regrows)
+        summary = _summary(
+            scene, config, params, record, diagnostics, chunks.timing, chunks.regrows
+        )
         if writer:
             writer.close(status, summary)
-    return Result(
-        scene=scene.name,
-        times=np.asarray(record.frames["time"]),
-        positions=np.stack(record.frames["position"]),
-        velocities=np.stack(record.frames["velocity"]),
-        pressures=np.stack(record.frames["pressure"]),
-        kinds=scene.kinds,
-        diagnostics=diagnostics,
-        config=config.to_dict(),
-        params=params.to_dict(),
-        meta=scene.meta,
-        status=status,
-        summary=summary,
-        path=writer.path if writer else None,
-        probes=record.probe_series(diagnostics),
-        steps=np.asarray(record.frames["step"]),
-        case=case if prior is None else prior["case"],
-    )
+    case = case if prior is None else prior["case"]
+    return record.result(scene, config, params, diagnostics, status, summary, case)
+
+
+def _intervals(t_end: float, params, save_every: int | None) -> tuple[int, int]:
+    """(steps per frame, steps of the run): about 50 frames by default, and t_end rounded up
+    to a whole number of frames."""
+    n_total = max(1, math.ceil(t_end / float(params.dt) - 1e-9))
+    save_every = save_every or max(1, n_total // 50)
+    return save_every, math.ceil(n_total / save_every) * save_every
+
+
+class _Chunks:
+    """The compiled chunk of `save_every` steps for each Config a run meets, its compile and
+    run times, and the capacity regrowths that changed the Config."""
+
+    def __init__(self, params, save_every: int, max_regrow: int) -> None:
+        self.params, self.save_every, self.max_regrow = params, save_every, max_regrow
+        self.compiled: dict = {}
+        self.timing = {"compile": 0.0, "run": 0.0}
+        self.regrows = 0
+
+    def run(self, config, state, carry):
+        """(state, carry, diagnostics on the host, their flags OR-ed) after one chunk."""
+        if config not in self.compiled:
+            t0 = clock.perf_counter()
+            lowered = run_chunk.lower(config, self.params, state, carry, self.save_every)
+            self.compiled[config] = lowered.compile()
+            self.timing["compile"] += clock.perf_counter() - t0
+        t0 = clock.perf_counter()
+        new_state, new_carry, diag = self.compiled[config](self.params, state, carry)
+        diag = jax.tree_util.tree_map(np.asarray, diag)
+        self.timing["run"] += clock.perf_counter() - t0
+        return new_state, new_carry, diag, int(np.bitwise_or.reduce(diag.flags))
+
+    def grow(self, config, flags: int, diag):
+        """The Config with the overflowed capacities grown (at most max_regrow times)."""
+        self.regrows += 1
+        if self.regrows > self.max_regrow:
+            raise SimulationError(
+                f"capacity still overflows after {self.max_regrow} regrowths "
+                f"({config.capacities()}): particles are clustering; "
+                "reduce dt or enable collisions"
+            )
+        return capacities.grow(config, flags, diag)
 
 
 def _reopen(out, scene, params, save_every) -> tuple[io.Writer, dict]:
