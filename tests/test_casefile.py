@@ -6,6 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
+from jaxmps import scenes
 from jaxmps.app import casefile, cli
 from jaxmps.app.casefile import CaseError
 from jaxmps.driver import io
@@ -48,7 +49,7 @@ def test_scene_to_toml_to_scene_gives_identical_config(tiny_case, tmp_path):
 
 def test_cli_sloshing_case_round_trips_with_its_motion():
     """The CLI's sloshing defaults (a sway at T1, five gauges) become an explicit case."""
-    overrides = cli.sloshing_defaults(cli.parse_overrides("sloshing", ["amplitude=0.01"]))
+    overrides = scenes.command_line("sloshing", cli.parse_overrides("sloshing", ["amplitude=0.01"]))
     motion, probes = overrides.pop("motion"), overrides.pop("probes")
     case = casefile.case_from_overrides(
         "sloshing", overrides, l0=0.05, motion=motion, probes=probes

@@ -49,18 +49,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import tomli_w
 
+from jaxmps import scenes
 from jaxmps.core.config import FLAT_KEYS
 from jaxmps.core.config import default as config_default
 from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
-DEFAULT_T_END = {
-    "dam-break": 0.3,
-    "dam-break-obstacle": 0.4,
-    "dam-break-lobovsky": 1.2,
-    "dam-break-zhou": 2.0,
-    "hydrostatic": 2.0,
-    "sloshing": 3.0,
-}
 # Config fields a user may set (the rest are sizes and topology that the scene decides)
 CONFIG_KEYS = {
     key
@@ -77,7 +70,6 @@ CONFIG_KEYS = {
         "wall_dummies",
     )
 }
-SLOSHING_MOTION_KEYS = ("amplitude", "period", "ramp")  # `--set` shorthands of a sway
 TOP_KEYS = ("scene", "method", "l0", "dt", "t_end", "description")
 TABLES = ("scene", "config", "params", "motion", "probes", "output", "experiment")
 MOTION_FIELDS = {
@@ -104,9 +96,7 @@ class CaseError(ValueError):
 
 def scene_keys(name_or_fn) -> list[str]:
     """Keyword arguments of a scene function that a case's [scene] table may set."""
-    from jaxmps.scenes import SCENES
-
-    fn = SCENES[name_or_fn] if isinstance(name_or_fn, str) else name_or_fn
+    fn = scenes.SCENES[name_or_fn] if isinstance(name_or_fn, str) else name_or_fn
     skip = ("options", "l0", "dt", "method", "motion", "probes")
     return [p for p in inspect.signature(fn).parameters if p not in skip]
 
@@ -116,8 +106,7 @@ def allowed_override_keys(scene_name: str) -> set[str]:
     Params (gamma, shift_coefficient), and for sloshing the sway shorthands."""
     allowed = set(scene_keys(scene_name)) | CONFIG_KEYS | set(PARAM_KEYS)
     allowed -= {"motion", "probes"}
-    if scene_name == "sloshing":
-        allowed |= set(SLOSHING_MOTION_KEYS)
+    allowed |= set(scenes.shorthands(scene_name))
     return allowed
 
 
@@ -164,11 +153,12 @@ def _check_config_value(key: str, v) -> None:
 class Case:
     """A scene and how to run it, as read from (or written to) a TOML case file.
 
-    scene: a SCENES name; method: a preset name; l0, dt, t_end: numbers or None (the scene's
-    defaults); scene_kwargs: keywords of the scene function; config / params: overrides of
-    Config fields and of gamma / shift_coefficient; motion: {"type": ..., fields} or None;
-    probes: a list of {"type": "pressure" | "level", ...} or None (the scene's own probes);
-    output: {"dir", "save_every"}; experiment: records to overlay on plots; base_dir: the
+    scene: a jaxmps.scenes.SCENES name; method: a preset name; l0, dt, t_end: numbers or
+    None (the scene's defaults); scene_kwargs: keywords of the scene function; config /
+    params: overrides of Config fields and of gamma / shift_coefficient; motion: {"type":
+    ..., fields} or None; probes: a list of {"type": "pressure" | "level", ...} or None (the
+    scene's own probes); output: {"dir", "save_every"}; experiment: records to overlay on
+    plots; base_dir: the
     directory relative experiment paths are read from.
     """
 
@@ -190,7 +180,7 @@ class Case:
     @property
     def run_t_end(self) -> float:
         """t_end, or the scene's default."""
-        return self.t_end if self.t_end is not None else DEFAULT_T_END[self.scene]
+        return self.t_end if self.t_end is not None else scenes.default_t_end(self.scene)
 
     def experiment_path(self, entry: dict) -> str:
         """The data file of an [[experiment]] entry (relative to the case file's directory)."""
@@ -206,8 +196,6 @@ class Case:
 def parse_case(data: dict, base_dir: str = ".") -> Case:
     """A `Case` from the dict of a parsed TOML file; raises CaseError on unknown keys and bad
     values."""
-    from jaxmps.scenes import SCENES
-
     _check_keys("the case file", data, (*TOP_KEYS, *TABLES))
     value = data.get("scene")
     scene_table: dict = {}
@@ -217,11 +205,11 @@ def parse_case(data: dict, base_dir: str = ".") -> Case:
     if not isinstance(value, str):
         raise CaseError(
             'the case file needs scene = "<name>" at the top, or name = "<name>" in its '
-            f"[scene] table; allowed: {_choices(SCENES)}"
+            f"[scene] table; allowed: {_choices(scenes.SCENES)}"
         )
     name = value
-    if name not in SCENES:
-        raise CaseError(f"unknown scene {name!r}; allowed: {_choices(SCENES)}")
+    if name not in scenes.SCENES:
+        raise CaseError(f"unknown scene {name!r}; allowed: {_choices(scenes.SCENES)}")
     method = data.get("method", "sun")
     if method not in PRESETS:
         raise CaseError(f"unknown method {method!r}; allowed: {_choices(PRESETS)}")
@@ -242,7 +230,7 @@ def parse_case(data: dict, base_dir: str = ".") -> Case:
     skeys = scene_keys(name)
     hint = {k: "a [config] key" for k in CONFIG_KEYS}
     hint |= {k: "a [params] key" for k in PARAM_KEYS}
-    hint |= {k: "set it in the [motion] table" for k in SLOSHING_MOTION_KEYS}
+    hint |= {k: "set it in the [motion] table" for k in scenes.shorthands(name)}
     hint |= {"motion": "a [motion] table", "probes": "a [[probes]] table"}
     _check_keys(f"[scene] of {name!r}", scene_table, ["name", *skeys], hint)
     for key, v in scene_table.items():
@@ -435,12 +423,13 @@ def scene_arguments(case: Case) -> dict:
 
 def build_scene(case: Case):
     """The `Scene` a case describes; a geometry the scene refuses raises CaseError."""
-    from jaxmps.scenes import SCENES
-
-    if case.motion is not None and "motion" not in inspect.signature(SCENES[case.scene]).parameters:
+    if (
+        case.motion is not None
+        and "motion" not in inspect.signature(scenes.SCENES[case.scene]).parameters
+    ):
         raise CaseError(f"scene {case.scene!r} takes no [motion]; only 'sloshing' moves its tank")
     try:
-        return SCENES[case.scene](**scene_arguments(case))
+        return scenes.SCENES[case.scene](**scene_arguments(case))
     except (ValueError, TypeError) as exc:
         raise CaseError(f"invalid scene {case.scene!r}: {exc}") from None
 
@@ -467,7 +456,7 @@ def case_from_overrides(
 
 def apply_overrides(case: Case, overrides: dict) -> None:
     """Route `key=value` overrides into the case's [scene], [config] and [params] tables."""
-    allowed = allowed_override_keys(case.scene) - set(SLOSHING_MOTION_KEYS)
+    allowed = allowed_override_keys(case.scene) - set(scenes.shorthands(case.scene))
     for key, value in overrides.items():
         if key not in allowed:
             raise CaseError(

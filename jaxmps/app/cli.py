@@ -17,20 +17,19 @@ import time
 
 import jax
 
+from jaxmps import scenes
 from jaxmps.app import casefile
-from jaxmps.app.casefile import CONFIG_KEYS, DEFAULT_T_END, CaseError
+from jaxmps.app.casefile import CONFIG_KEYS, CaseError
 from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
 INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT)
 
-__all__ = ["main", "parse_overrides", "sloshing_defaults", "CONFIG_KEYS", "DEFAULT_T_END"]
+__all__ = ["main", "parse_overrides", "CONFIG_KEYS"]
 
 
 def _scene_help() -> str:
-    from jaxmps.scenes import SCENES
-
     lines = ["scenes and their parameters (--set key=value):"]
-    for name, fn in SCENES.items():
+    for name, fn in scenes.SCENES.items():
         params = inspect.signature(fn).parameters
         keys = ", ".join(f"{k}={params[k].default}" for k in casefile.scene_keys(fn) if k in params)
         lines.append(f"  {name}: {keys}")
@@ -75,36 +74,6 @@ def parse_overrides(scene_name: str, items: list[str]) -> dict:
     return out
 
 
-def sloshing_defaults(overrides: dict) -> dict:
-    """CLI sloshing: a sway at the first natural period unless told otherwise
-    (--set amplitude=, period=, ramp=), with pressure gauges on both walls and at the
-    bottom and level gauges at both walls."""
-    from jaxmps.core.motion import Sway
-    from jaxmps.core.probes import LevelProbe, PressureProbe
-    from jaxmps.scenes import natural_frequency
-
-    o = dict(overrides)
-    length = o.get("length", 1.0)
-    depth = o.get("depth", 0.5)
-    omega = natural_frequency(length, depth)
-    period = o.pop("period", 2 * 3.141592653589793 / omega)
-    amplitude = o.pop("amplitude", 0.005 * length)
-    ramp = o.pop("ramp", period)
-    if o.get("motion") is None and not o.get("initial_wave"):
-        o["motion"] = Sway(amplitude, 2 * 3.141592653589793 / period, 0.0, ramp)
-    o.setdefault(
-        "probes",
-        (
-            PressureProbe("p_left", 0.0, 0.5 * depth),
-            PressureProbe("p_right", length, 0.5 * depth),
-            PressureProbe("p_bottom", 0.5 * length, 0.0),
-            LevelProbe("eta_left", 0.0),
-            LevelProbe("eta_right", length),
-        ),
-    )
-    return o
-
-
 def _is_case_file(text: str) -> bool:
     return text.endswith(".toml")
 
@@ -112,8 +81,6 @@ def _is_case_file(text: str) -> bool:
 def case_for_args(args: argparse.Namespace) -> tuple[casefile.Case, str]:
     """The case `jaxmps run` is asked for (a scene name with --set overrides, or a TOML case
     file with the command-line options on top) and the name of its default output folder."""
-    from jaxmps.scenes import SCENES
-
     if _is_case_file(args.scene):
         try:
             case = casefile.load_case(args.scene)
@@ -125,14 +92,13 @@ def case_for_args(args: argparse.Namespace) -> tuple[casefile.Case, str]:
                 setattr(case, key, getattr(args, key))
         name = os.path.splitext(os.path.basename(args.scene))[0]
     else:
-        if args.scene not in SCENES:
+        if args.scene not in scenes.SCENES:
             raise SystemExit(
-                f"unknown scene {args.scene!r}; choose one of {', '.join(sorted(SCENES))} "
+                f"unknown scene {args.scene!r}; choose one of {', '.join(sorted(scenes.SCENES))} "
                 "or give a case file ending in .toml"
             )
         overrides = parse_overrides(args.scene, args.set or [])
-        if args.scene == "sloshing":
-            overrides = sloshing_defaults(overrides)
+        overrides = scenes.command_line(args.scene, overrides)
         motion = overrides.pop("motion", None)
         probes = overrides.pop("probes", None)
         try:
@@ -224,7 +190,6 @@ def resume(args: argparse.Namespace) -> int:
 
 
 def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
-    from jaxmps import scenes
     from jaxmps.driver import io
     from jaxmps.driver.simulate import SimulationError, simulate
     from jaxmps.post import plotting
@@ -352,7 +317,6 @@ def animate_command(args: argparse.Namespace) -> int:
 def plot_command(args: argparse.Namespace) -> int:
     """`jaxmps plot RESULT`: snapshots, diagnostics, probe histories with the case's
     experiment records, and the dam-break front."""
-    from jaxmps import scenes
     from jaxmps.driver import io
     from jaxmps.post import plotting
 
@@ -448,8 +412,6 @@ def main(argv: list[str] | None = None) -> int:
     jax.config.update("jax_enable_x64", True)
     parser = argparse.ArgumentParser(prog="jaxmps", description="2D MPS free-surface flow on JAX")
     sub = parser.add_subparsers(dest="command", required=True)
-    from jaxmps.scenes import SCENES
-
     p = sub.add_parser(
         "run",
         help="run a scene and write HDF5, plots and a summary",
@@ -459,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "scene",
         nargs="?",
-        help="a scene (" + ", ".join(sorted(SCENES)) + ") or a case file CASE.toml",
+        help="a scene (" + ", ".join(sorted(scenes.SCENES)) + ") or a case file CASE.toml",
     )
     p.add_argument("--method", choices=sorted(PRESETS), default=None, help="preset (sun)")
     p.add_argument("--l0", type=float, default=None, help="particle spacing [m]")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import jax.numpy as jnp
@@ -13,6 +14,22 @@ from jaxmps.core.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArr
 from jaxmps.core.state import Params, State, make_params
 from jaxmps.core.timestep import default_dt
 from jaxmps.driver import capacities
+
+
+@dataclass(frozen=True)
+class Entry:
+    """What the application knows of a scene besides its builder: the run length of
+    `jaxmps run` without --t-end, its comparison with its reference (result -> {summary key:
+    metrics}), the figures it adds (result, folder -> {name: path}), and `--set` shorthands
+    (keys that are not keywords of the builder) with the function that turns them and the
+    scene's command-line defaults into keywords (overrides -> keywords)."""
+
+    build: Callable
+    t_end: float
+    validate: Callable | None = None
+    figures: Callable | None = None
+    shorthands: tuple[str, ...] = ()
+    command_line: Callable | None = None
 
 
 @dataclass

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from jaxmps.scenes._build import (
+    Entry,
     Scene,
     cells_across,
     fluid_block,
@@ -184,3 +185,11 @@ def figures(result, out: str) -> dict[str, str]:
     label = f"jaxmps l0={result.config['l0']:.4g}"
     path = os.path.join(out, "front.png")
     return {"front": plotting.front_plot([(label, err)], validation.martin_moyce(), path)}
+
+
+ENTRIES = {
+    "dam-break": Entry(dam_break, 0.3, validate, figures),
+    "dam-break-obstacle": Entry(dam_break_obstacle, 0.4),
+    "dam-break-lobovsky": Entry(dam_break_lobovsky, 1.2),
+    "dam-break-zhou": Entry(dam_break_zhou, 2.0),
+}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from jaxmps.scenes._build import (
+    Entry,
     Scene,
     cells_across,
     fluid_block,
@@ -70,3 +71,6 @@ def validate(result) -> dict:
     from jaxmps.post import validation
 
     return {"hydrostatic": validation.hydrostatic_errors(result)}
+
+
+ENTRIES = {"hydrostatic": Entry(hydrostatic, 2.0, validate)}

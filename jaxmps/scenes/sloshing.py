@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from jaxmps.scenes._build import (
+    Entry,
     Scene,
     cells_across,
     fluid_block,
@@ -83,3 +84,42 @@ def sloshing(
         physics=dict(gravity=(0.0, -gravity), rho=rho, nu=nu, motion=motion),
         fluid_velocity=velocity,
     )
+
+
+def command_line_defaults(overrides: dict) -> dict:
+    """`jaxmps run sloshing`: a sway at the first natural period unless told otherwise
+    (the shorthands --set amplitude=, period=, ramp=), with pressure gauges on both walls and at the
+    bottom and level gauges at both walls."""
+    from jaxmps.core.motion import Sway
+    from jaxmps.core.probes import LevelProbe, PressureProbe
+
+    o = dict(overrides)
+    length = o.get("length", 1.0)
+    depth = o.get("depth", 0.5)
+    omega = natural_frequency(length, depth)
+    period = o.pop("period", 2 * 3.141592653589793 / omega)
+    amplitude = o.pop("amplitude", 0.005 * length)
+    ramp = o.pop("ramp", period)
+    if o.get("motion") is None and not o.get("initial_wave"):
+        o["motion"] = Sway(amplitude, 2 * 3.141592653589793 / period, 0.0, ramp)
+    o.setdefault(
+        "probes",
+        (
+            PressureProbe("p_left", 0.0, 0.5 * depth),
+            PressureProbe("p_right", length, 0.5 * depth),
+            PressureProbe("p_bottom", 0.5 * length, 0.0),
+            LevelProbe("eta_left", 0.0),
+            LevelProbe("eta_right", length),
+        ),
+    )
+    return o
+
+
+ENTRIES = {
+    "sloshing": Entry(
+        sloshing,
+        3.0,
+        shorthands=("amplitude", "period", "ramp"),
+        command_line=command_line_defaults,
+    )
+}
