@@ -1,13 +1,14 @@
 """Do the validation results hold with the multigrid preconditioner? The same validation runs
 with `preconditioner="multigrid"` (the default) and `"jacobi"` (the previous default).
 
-    python -m experiments.validation.preconditioner_check [--dam-break 20] [--hydrostatic 20]
+    python -m experiments.validation.preconditioner_check [--dam-break 20 ...]
+        [--hydrostatic 20 ...]
         [--t-dam-break 0.4] [--t-hydrostatic 1.0] [--methods sun classic]
         [--preconditioners multigrid jacobi] [--dtypes float64] [--tag NAME]
 
 Rows: dam break a/n against Martin & Moyce (front RMS after the best time shift, the issue-1
 measure) and the tank at rest h/n (bottom pressure error, interior noise / rho g h), each with
-the mean CG iterations per step, the run time (start-up compilation included) and ms per step.
+the mean CG iterations per step, the compile time, the run time and ms per step.
 Both preconditioners solve the same system to the same tolerance (1e-8), so the numbers should
 agree to the chaos of the particle motion, and only the iterations and time change.
 `--dtypes float64 float32` runs the same cases in float32 as well (CG tolerance 1e-5 there, the
@@ -43,6 +44,7 @@ def run(
         fluid=s.config.n_fluid,
         steps=sm["steps"],
         cg_iter_mean=sm["mean_cg_iterations"],
+        compile_s=sm["compile_time_s"],
         run_s=sm["run_time_s"],
         ms_per_step=1e3 * sm["time_per_step_s"],
     )
@@ -57,8 +59,8 @@ def run(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--dam-break", type=int, default=20)
-    ap.add_argument("--hydrostatic", type=int, default=20)
+    ap.add_argument("--dam-break", type=int, nargs="+", default=[20], help="resolutions a/n")
+    ap.add_argument("--hydrostatic", type=int, nargs="+", default=[20], help="resolutions h/n")
     ap.add_argument("--t-dam-break", type=float, default=0.4)
     ap.add_argument("--t-hydrostatic", type=float, default=1.0)
     ap.add_argument("--methods", nargs="+", default=["sun", "classic"])
@@ -70,10 +72,10 @@ def main() -> None:
     for method in args.methods:
         for pc in args.preconditioners:
             for dtype in args.dtypes:
-                for kind, n, t_end in (
-                    ("dam break", args.dam_break, args.t_dam_break),
-                    ("tank at rest", args.hydrostatic, args.t_hydrostatic),
-                ):
+                for kind, n, t_end in [
+                    *(("dam break", n, args.t_dam_break) for n in args.dam_break),
+                    *(("tank at rest", n, args.t_hydrostatic) for n in args.hydrostatic),
+                ]:
                     rows.append(run(kind, n, method, pc, t_end, dtype))
                     print(rows[-1], flush=True)
     write_table("preconditioner_check" + (f"_{args.tag}" if args.tag else ""), rows)

@@ -29,7 +29,7 @@ DUMMY = 2
 OPTIONAL_CAPACITIES = ("ppe_neighbors", "near_neighbors")
 CAPACITIES = ("row_capacity", "max_neighbors", *OPTIONAL_CAPACITIES)  # what the driver grows
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", DUMMY: "dummy"}
-MULTIGRID_FROM = 3000  # active particles from which preconditioner="auto" picks multigrid
+MULTIGRID_FROM = 1000  # active particles from which preconditioner="auto" picks multigrid
 
 
 class StaticArray:
@@ -247,7 +247,7 @@ class PPE:
             hierarchy, jaxmps.core.multigrid: ~18-26 iterations from 1k to 80k fluid particles),
             "jacobi" (diagonal: iterations grow like the depth in particles, 75 at 1k, 160 at
             5k, 300 at 20k) or "auto" (multigrid from MULTIGRID_FROM active particles on;
-            below it Jacobi's cheaper iterations win, docs/decisions.md).
+            below it multigrid's longer compile outweighs what it saves, docs/decisions.md).
         mg_cell: size of the first coarse cells, in units of l0 (>= re_laplacian keeps
             every MPS coupling inside the 3 x 3 coarse stencil; longer ones are lumped).
             Smaller cells take fewer CG iterations and dearer ones (docs/decisions.md).
