@@ -238,10 +238,10 @@ def test_records_are_never_echoed_and_devices_or_huge_files_not_read(tmp_path, m
     assert "more than a record's" in text
 
 
-def test_save_interval_in_seconds_gives_the_frames_of_the_same_steps(tank):
+def test_save_interval_of_a_fixed_step_gives_the_frames_of_the_same_steps(tank):
     dt = float(tank.params.dt)
     by_steps = jaxmps.simulate(tank, 0.05, save_every=4, progress=False)
-    by_time = jaxmps.simulate(tank, 0.05, save_interval=4 * dt, progress=False)
+    by_time = jaxmps.simulate(tank, 0.05, save_interval=4 * dt, adaptive=False, progress=False)
     np.testing.assert_array_equal(by_time.steps, by_steps.steps)
     np.testing.assert_array_equal(by_time.pressures, by_steps.pressures)
 
@@ -249,10 +249,13 @@ def test_save_interval_in_seconds_gives_the_frames_of_the_same_steps(tank):
 @pytest.mark.parametrize(
     "kwargs, error, words",
     [
-        (dict(save_interval=0.01), ValueError, "not a whole number; use"),
-        (dict(save_interval=1e-6), ValueError, "not a whole number"),
+        (dict(save_interval=0.01, adaptive=False), ValueError, "not a whole number; use"),
+        (dict(save_interval=1e-6, dt=1e-3), ValueError, "not a whole number"),
         (dict(save_interval=-1.0), ValueError, "finite number of seconds > 0"),
+        (dict(save_interval=float("nan")), ValueError, "finite number of seconds > 0"),
         (dict(save_interval=0.01, save_every=3), TypeError, "not both"),
+        (dict(adaptive=True, save_every=3), TypeError, "fixes the step"),
+        (dict(adaptive=True, dt=1e-3), TypeError, "fixes the step"),
     ],
 )
 def test_ambiguous_output_intervals_are_refused(tank, kwargs, error, words):

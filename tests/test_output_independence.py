@@ -67,3 +67,30 @@ def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch):
         assert np.array_equal(getattr(full, name), getattr(resumed, name)), name
     for name in full.diagnostics:
         assert np.array_equal(full.diagnostics[name], resumed.diagnostics[name]), name
+
+
+def test_resumed_adaptive_run_equals_the_uninterrupted_one(tmp_path, monkeypatch):
+    """The step size is carried (`step.Carry.dt`) and stored with every frame."""
+    scene = _scene("sun", "jacobi")
+    run = lambda out, **kw: jaxmps.simulate(  # noqa: E731
+        scene, 0.2, save_interval=0.01, out=out, progress=False, **kw
+    )
+    full = run(tmp_path / "full")
+    assert full.summary["adaptive_dt"] and full.summary["dt_min"] < full.summary["dt_max"]
+    original, calls = io.Writer.frame, {"n": 0}
+
+    def frame(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 12:
+            raise KeyboardInterrupt
+        return original(self, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(io.Writer, "frame", frame)
+        with pytest.raises(KeyboardInterrupt):
+            run(tmp_path / "cut")
+    resumed = run(tmp_path / "cut", resume=True)
+    for name in ("times", "steps", *FIELDS):
+        assert np.array_equal(getattr(full, name), getattr(resumed, name)), name
+    for name in full.diagnostics:
+        assert np.array_equal(full.diagnostics[name], resumed.diagnostics[name]), name

@@ -23,7 +23,7 @@
     y = 0.1
     [output]
     dir = "results/my-case"
-    save_every = 20
+    save_interval = 0.02         # seconds between frames (or save_every: steps, fixed dt)
     [[experiment]]               # measured records to overlay on `jaxmps plot`
     file = "../data/zhou_1999_p2.csv"   # relative to this case file
     probe = "P2"                 # the probe it is drawn with
@@ -78,7 +78,7 @@ MOTION_FIELDS = {
     "pitch": ("amplitude", "omega", "period", "phase", "ramp", "pivot"),
 }
 PROBE_FIELDS = {"pressure": ("name", "x", "y", "radius"), "level": ("name", "x", "width")}
-OUTPUT_KEYS = ("dir", "save_every")
+OUTPUT_KEYS = ("dir", "save_every", "save_interval")
 EXPERIMENT_KEYS = (
     "file",
     "probe",
@@ -157,9 +157,9 @@ class Case:
     None (the scene's defaults); scene_kwargs: keywords of the scene function; config /
     params: overrides of Config fields and of gamma / shift_coefficient; motion: {"type":
     ..., fields} or None; probes: a list of {"type": "pressure" | "level", ...} or None (the
-    scene's own probes); output: {"dir", "save_every"}; experiment: records to overlay on
-    plots; base_dir: the
-    directory relative experiment paths are read from.
+    scene's own probes); output: {"dir", "save_every" or "save_interval"}; experiment:
+    records to overlay on plots; base_dir: the directory relative experiment paths are read
+    from.
     """
 
     scene: str
@@ -253,6 +253,16 @@ def parse_case(data: dict, base_dir: str = ".") -> Case:
         or out["save_every"] < 1
     ):
         raise CaseError(f"[output] save_every must be an integer >= 1, got {out['save_every']!r}")
+    interval = out.get("save_interval")
+    if interval is not None and not (
+        isinstance(interval, (int, float))
+        and not isinstance(interval, bool)
+        and math.isfinite(interval)
+        and interval > 0
+    ):
+        raise CaseError(f"[output] save_interval must be seconds > 0, got {interval!r}")
+    if interval is not None and "save_every" in out:
+        raise CaseError("[output] give save_every (steps) or save_interval (seconds), not both")
 
     return Case(
         scene=name,

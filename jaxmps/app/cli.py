@@ -133,21 +133,19 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("jaxmps run needs a scene name, a case file (.toml) or --resume DIR")
     case, name = case_for_args(args)
     out = args.out or case.output.get("dir") or os.path.join("results", name)
-    save_every = args.save_every or case.output.get("save_every")
+    outputs = dict(
+        save_every=args.save_every or case.output.get("save_every"),
+        save_interval=args.save_interval or case.output.get("save_interval"),
+    )
+    if args.save_every and args.save_interval:
+        raise SystemExit("give --save-every (steps) or --save-interval (seconds), not both")
+    if args.save_every or args.save_interval:  # the command line's overrides the case's
+        outputs = dict(save_every=args.save_every, save_interval=args.save_interval)
     try:
         scene = casefile.build_scene(case)
     except CaseError as exc:
         raise SystemExit(str(exc)) from None
-    if args.save_interval is not None:
-        if args.save_every is not None:
-            raise SystemExit("give --save-every (steps) or --save-interval (seconds), not both")
-        from jaxmps.driver.simulate import steps_in
-
-        try:
-            save_every = steps_in(args.save_interval, float(scene.params.dt))
-        except ValueError as exc:
-            raise SystemExit(str(exc)) from None
-    return _execute(args, scene, case, out, save_every, resume=False)
+    return _execute(args, scene, case, out, outputs, resume=False)
 
 
 def resume(args: argparse.Namespace) -> int:
@@ -171,7 +169,7 @@ def resume(args: argparse.Namespace) -> int:
     if not os.path.exists(path):
         raise SystemExit(f"nothing to resume: {path} does not exist")
     info = io.read_run_info(path)
-    if info["case"] is None or info["save_every"] is None:
+    if info["case"] is None or (info["save_every"] is None and info["save_interval"] is None):
         raise SystemExit(
             f"{path} holds no restart information (written by simulate() without a case, or "
             "by an older jaxmps); run it again"
@@ -186,10 +184,17 @@ def resume(args: argparse.Namespace) -> int:
     else:
         case.t_end = info["t_end"]
     _say(args, f"resuming {path} ({info['status']}, {info['frames']} frames)")
-    return _execute(args, scene, case, os.path.dirname(path) or ".", None, resume=True)
+    return _execute(args, scene, case, os.path.dirname(path) or ".", {}, resume=True)
 
 
-def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
+def _step_words(scene, outputs: dict) -> str:
+    dt = float(scene.params.dt)
+    if scene.meta.get("dt_fixed") or outputs.get("save_every"):
+        return f"dt = {dt:.4g} s"
+    return f"dt adaptive from {dt:.4g} s"
+
+
+def _execute(args, scene, case, out: str, outputs: dict, *, resume: bool) -> int:
     from jaxmps.driver import io
     from jaxmps.driver.simulate import SimulationError, simulate
     from jaxmps.post import plotting
@@ -200,7 +205,7 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
     _say(
         args,
         f"{scene.name} ({case.method}): {c.n_fluid} fluid + {c.n_wall} wall + "
-        f"{c.n_dummy} dummy particles, l0 = {c.l0:.4g} m, dt = {float(scene.params.dt):.4g} s, "
+        f"{c.n_dummy} dummy particles, l0 = {c.l0:.4g} m, {_step_words(scene, outputs)}, "
         f"t_end = {t_end} s -> {out}",
     )
     h5 = os.path.join(out, "result.h5")
@@ -210,7 +215,7 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
             scene,
             t_end,
             out=out,
-            save_every=save_every,
+            **outputs,
             progress=not args.quiet,
             resume=resume,
             case=casefile.case_to_toml(case.resolved()),
@@ -224,7 +229,7 @@ def _execute(args, scene, case, out: str, save_every, *, resume: bool) -> int:
             file=sys.stderr,
         )
         return INTERRUPTED
-    except (SimulationError, ValueError, io.ResultExistsError) as exc:
+    except (SimulationError, ValueError, TypeError, io.ResultExistsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     wall = time.perf_counter() - t0
@@ -426,14 +431,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--method", choices=sorted(PRESETS), default=None, help="preset (sun)")
     p.add_argument("--l0", type=float, default=None, help="particle spacing [m]")
     p.add_argument("--t-end", type=float, default=None, help="simulated time [s]")
-    p.add_argument("--dt", type=float, default=None, help="time step [s] (default: Courant)")
+    p.add_argument(
+        "--dt", type=float, default=None, help="a fixed time step [s] (default: adaptive)"
+    )
     p.add_argument("--out", default=None, help="output directory (default results/<scene>)")
-    p.add_argument("--save-every", type=int, default=None, help="steps between frames")
+    p.add_argument(
+        "--save-every", type=int, default=None, help="steps between frames (a fixed step)"
+    )
     p.add_argument(
         "--save-interval",
         type=float,
         default=None,
-        help="seconds between frames (a whole number of steps; instead of --save-every)",
+        help="seconds between frames (default t_end/50; with --dt a whole number of steps)",
     )
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")

@@ -304,10 +304,20 @@ class Limits:
         courant_limit: C in u_max dt / l0 <= C, checked before the run and monitored.
         escape_limit: the fraction of the fluid that may leave the cell grid before the run
             stops (0.01). A fluid particle that leaves it (a splash over the walls) is parked
+        adaptive_dt: the step size follows the flow (`timestep.next_dt`: Courant number of
+            the actual u_max, force limit, viscous limit, growth bound) instead of params.dt;
+            `simulate` and the CLI switch it on unless a dt is given.
+        force_limit: C_f in dt <= C_f sqrt(l0 / a_max) of the adaptive step (0.25).
+        max_dt_ratio: the adaptive step's ceiling in units of the scene's Courant step
+            Params.dt_ref (1: never longer than the fixed step; the pressure noise of a
+            tank at rest grows with dt, docs/decisions.md).
     """
 
     courant_limit: float = 0.2
     escape_limit: float = 0.01
+    adaptive_dt: bool = False
+    force_limit: float = 0.25
+    max_dt_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         problems = []
@@ -315,6 +325,10 @@ class Limits:
             problems.append(f"courant_limit must be > 0, got {self.courant_limit}")
         if not 0 <= self.escape_limit < 1:
             problems.append(f"escape_limit must lie in [0, 1) (a fraction): {self.escape_limit}")
+        if not self.force_limit > 0:
+            problems.append(f"force_limit must be > 0, got {self.force_limit}")
+        if not self.max_dt_ratio > 0:
+            problems.append(f"max_dt_ratio must be > 0, got {self.max_dt_ratio}")
         _refuse(problems)
 
 
@@ -369,6 +383,9 @@ FLAT_KEYS = (
     "wall_dummies",
     "dtype",
     "block_size",
+    "adaptive_dt",
+    "force_limit",
+    "max_dt_ratio",
 )
 
 

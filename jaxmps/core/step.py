@@ -30,7 +30,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps.core import boundary, neighbors, operators, pressure, probes, shifting
+from jaxmps.core import boundary, neighbors, operators, pressure, probes, shifting, timestep
 from jaxmps.core.config import Config
 from jaxmps.core.flags import Flag
 from jaxmps.core.neighbors import NeighborTable
@@ -42,7 +42,9 @@ class Diagnostics(NamedTuple):
     """Per-step numbers the driver monitors (all scalars)."""
 
     time: jnp.ndarray
+    dt: jnp.ndarray  # the step's size
     u_max: jnp.ndarray
+    acceleration: jnp.ndarray  # max over fluid of the larger of |explicit| and |pressure| parts
     courant: jnp.ndarray
     cg_iterations: jnp.ndarray
     cg_residual: jnp.ndarray
@@ -393,6 +395,11 @@ def advance(
         position = x_star.at[:nf].add(dt * du)
         speed = jnp.sqrt(operators.dot(velocity[:nf], velocity[:nf]))
         u_max = jnp.max(speed)
+        a_max = jnp.maximum(
+            jnp.max(operators.dot(u_star[:nf] - u0[:nf], u_star[:nf] - u0[:nf])),
+            jnp.max(operators.dot(du, du)),
+        )
+        a_max = jnp.sqrt(a_max) / dt
 
     if config.method.dynamic_stabilisation:
         with jax.named_scope("stabilise"):
@@ -435,7 +442,9 @@ def advance(
     )
     diag = Diagnostics(
         time=new_state.time,
+        dt=dt,
         u_max=u_max,
+        acceleration=a_max,
         courant=u_max * dt / config.l0,
         cg_iterations=info.iterations,
         cg_residual=info.residual,
@@ -465,12 +474,33 @@ class Carry(NamedTuple):
 
     search: _Search
     solver: _Solver
+    dt: jnp.ndarray  # the size of the next step (Config.adaptive_dt; params.dt otherwise)
 
 
-def first_carry(config: Config, state: State) -> Carry:
-    """The carry at the start of a run: a search at (ahead of) the state's positions and
-    `first_solver`."""
-    return Carry(_search(config, state.position, state.velocity), first_solver(config, state))
+def first_carry(config: Config, params: Params, state: State) -> Carry:
+    """The carry at the start of a run: a search at (ahead of) the state's positions,
+    `first_solver`, and params.dt as the first step."""
+    search = _search(config, state.position, state.velocity)
+    return Carry(search, first_solver(config, state), jnp.asarray(params.dt, state.time.dtype))
+
+
+def advance_carried(
+    config: Config, params: Params, state: State, carry: Carry, dt: jnp.ndarray | None = None
+) -> tuple[State, Carry, Diagnostics]:
+    """One step from `carry`: of params.dt, or with Config.adaptive_dt of `dt` (default: the
+    carried proposal carry.dt), after which the carry proposes the next (`timestep.next_dt`).
+    Hands on the neighbour table (its `rebuilt` count reset) and the solver."""
+    adaptive = config.limits.adaptive_dt
+    if adaptive:
+        params = params.replace(dt=carry.dt if dt is None else dt)
+    new_state, search, solver, diag = advance(config, params, state, carry.search, carry.solver)
+    search = search._replace(rebuilt=jnp.zeros_like(search.rebuilt))
+    proposal = (
+        timestep.next_dt(config, params, carry.dt, diag.u_max, diag.acceleration)
+        if adaptive
+        else carry.dt
+    )
+    return new_state, Carry(search, solver, proposal), diag
 
 
 def scan_steps(
@@ -485,16 +515,15 @@ def scan_steps(
     (`_preconditioner`).
     """
 
-    def body(carry, _):
-        new_state, search, solver, diag = advance(config, params, *carry)
-        return (new_state, search._replace(rebuilt=jnp.zeros_like(search.rebuilt)), solver), diag
+    def body(both, _):
+        new_state, new_carry, diag = advance_carried(config, params, *both)
+        return (new_state, new_carry), diag
 
-    first = (state, carry.search, carry.solver)
-    (final, search, solver), diags = jax.lax.scan(body, first, None, length=n_steps)
-    return final, Carry(search, solver), diags
+    (final, carry), diags = jax.lax.scan(body, (state, carry), None, length=n_steps)
+    return final, carry, diags
 
 
 def rollout_steps(config: Config, params: Params, state: State, n_steps: int):
     """lax.scan of the step over n_steps from `state`: (final state, stacked Diagnostics)."""
-    final, _, diags = scan_steps(config, params, state, first_carry(config, state), n_steps)
+    final, _, diags = scan_steps(config, params, state, first_carry(config, params, state), n_steps)
     return final, diags

@@ -5,13 +5,17 @@
 - explicit viscosity: dt <= 0.1 l0^2 / nu for the MPS Laplacian at re = 3.1 l0.
 
 A scene's default dt is the smaller of the two (`default_dt`); `check_time_step` refuses a dt
-past either before a run starts, naming the limit and the fix.
+past either before a run starts, naming the limit and the fix. With Config.adaptive_dt the
+step follows the flow instead (`next_dt`), chosen inside the compiled loop from the step
+just taken.
 """
 
 from __future__ import annotations
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxmps.core.config import Config
@@ -52,3 +56,56 @@ def check_time_step(config: Config, params: Params, u_ref: float) -> None:
             f"dt = {dt:.3g} s exceeds the explicit viscosity limit 0.1 l0^2/nu = {limit:.3g} s; "
             "reduce dt or nu"
         )
+
+
+RUNGS_PER_OCTAVE = 4  # adaptive steps lie on the ladder dt_ref 2^(k/4), k integer
+
+
+def next_dt(
+    config: Config, params: Params, dt: jnp.ndarray, u_max: jnp.ndarray, a_max: jnp.ndarray
+) -> jnp.ndarray:
+    """The adaptive step after a step of (proposed) size dt that left the fluid's largest
+    speed u_max and acceleration a_max (the larger of the explicit and the pressure parts,
+    so that a tank at rest is bounded by g and not by their zero sum):
+
+        dt' <= C l0 / (u + a dt')      Courant number C of the speed reached within dt'
+        dt' <= C_f sqrt(l0 / a)         force limit (Monaghan 1992's, C_f = force_limit)
+        dt' <= 0.1 l0^2 / nu            explicit viscosity
+        dt' <= r dt_ref                 ceiling, r = max_dt_ratio (1: the scene's step)
+        dt' <= 2^(1/4) dt               growth of at most one rung per step
+
+    rounded down to the ladder dt_ref 2^(k/4). The ladder makes the sequence piecewise
+    constant in the flow: a small change of a parameter leaves it as it is, so the gradient
+    of a run holds it constant (stop_gradient) and is the exact one wherever no step
+    changes rung. The first form is dt'(u + a dt') = C l0 solved for dt'; it keeps the
+    Courant number of the step's own end velocity at C when the flow accelerates.
+    """
+    c, cf, l0 = config.limits.courant_limit, config.limits.force_limit, config.l0
+    u, a = jax.lax.stop_gradient(u_max), jax.lax.stop_gradient(a_max)
+    tiny = jnp.finfo(jnp.result_type(u)).tiny
+    courant = 2 * c * l0 / jnp.maximum(u + jnp.sqrt(u * u + 4 * a * c * l0), tiny)
+    force = cf * jnp.sqrt(l0 / jnp.maximum(a, tiny))
+    viscous = 0.1 * l0**2 / jnp.maximum(jax.lax.stop_gradient(params.nu), tiny)
+    ceiling = config.limits.max_dt_ratio * jax.lax.stop_gradient(params.dt_ref)
+    limit = jnp.minimum(jnp.minimum(jnp.minimum(courant, force), viscous), ceiling)
+    grown = _rung(params, dt, jnp.round) + 1
+    return _on_ladder(params, jnp.minimum(_rung(params, limit, jnp.floor), grown), dt)
+
+
+def retry_dt(config: Config, params: Params, dt: jnp.ndarray, courant: jnp.ndarray) -> jnp.ndarray:
+    """The step to try again with after a step of size dt ended at a Courant number past
+    the limit: dt C / courant (with 10 % to spare), rounded down to the ladder."""
+    target = 0.9 * dt * config.limits.courant_limit / courant
+    return _on_ladder(params, _rung(params, target, jnp.floor), dt)
+
+
+def _rung(params: Params, dt: jnp.ndarray, rounding) -> jnp.ndarray:
+    """k with dt = dt_ref 2^(k/4), rounded by `rounding`."""
+    ref = jax.lax.stop_gradient(params.dt_ref)
+    k = jnp.log2(jax.lax.stop_gradient(dt) / ref) * RUNGS_PER_OCTAVE
+    return rounding(k + 1e-9 if rounding is jnp.floor else k)
+
+
+def _on_ladder(params: Params, k: jnp.ndarray, like: jnp.ndarray) -> jnp.ndarray:
+    ref = jax.lax.stop_gradient(params.dt_ref)
+    return (ref * 2.0 ** (k / RUNGS_PER_OCTAVE)).astype(jnp.result_type(like))

@@ -24,7 +24,7 @@ Layout:
                      ppe_neighbors and near_neighbors when set (the capacities in use at the
                      last frame), and
                      for a restart: case (TOML of the case that built the scene, when
-                     known), t_end, save_every
+                     known), t_end, save_every (steps, fixed dt) or save_interval (s, adaptive)
 
 Next to each file the Writer puts an XDMF sidecar (`result.xmf`, see `write_xdmf`) so that
 ParaView opens the particles with pressure, velocity and kind as point data.
@@ -156,6 +156,7 @@ class Writer:
         t_end: float | None = None,
         save_every: int | None = None,
         overwrite: bool = False,
+        save_interval: float | None = None,
     ) -> None:
         self.path = os.fspath(path)
         os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
@@ -176,6 +177,8 @@ class Writer:
             f.attrs["t_end"] = float(t_end)
         if save_every is not None:
             f.attrs["save_every"] = int(save_every)
+        if save_interval is not None:
+            f.attrs["save_interval"] = float(save_interval)
         _dataset(f, "particles/kind", data=scene.kinds)
         n = scene.config.n_total
         dtype = scene.config.dtype
@@ -263,7 +266,7 @@ class Writer:
         the capacities, and the run attributes. Diagnostics and probes written after the last
         frame (an interrupted chunk) are dropped."""
         f = self.file
-        if "frames/step" not in f or "save_every" not in f.attrs:
+        if "frames/step" not in f or not {"save_every", "save_interval"} & set(f.attrs):
             raise ValueError(
                 f"{self.path} was written without restart information (an older jaxmps); "
                 "run it again from the start"
@@ -292,7 +295,7 @@ class Writer:
             capacity={k: int(f.attrs[k]) for k in CAPACITIES if k in f.attrs},
             config=str(f.attrs["config"]),
             params=str(f.attrs["params"]),
-            save_every=int(f.attrs["save_every"]),
+            **_output_attrs(f.attrs),
             t_end=float(f.attrs["t_end"]),
             case=str(f.attrs["case"]) if "case" in f.attrs else None,
         )
@@ -332,9 +335,20 @@ class Writer:
             write_xdmf(self.path)
 
 
+def _output_attrs(attrs) -> dict:
+    """save_every (steps between frames of a fixed-step run) and save_interval (seconds
+    between frames of an adaptive one), each None where the file has none."""
+    every, interval = attrs.get("save_every"), attrs.get("save_interval")
+    return dict(
+        save_every=None if every is None else int(every),
+        save_interval=None if interval is None else float(interval),
+    )
+
+
 def read_run_info(path: str | os.PathLike) -> dict:
-    """The restart attributes of a result file: case (TOML or None), t_end, save_every,
-    status, scene, frames (complete frames) and last_time (of the last complete frame)."""
+    """The restart attributes of a result file: case (TOML or None), t_end, save_every or
+    save_interval, status, scene, frames (complete frames) and last_time (of the last
+    complete frame)."""
     with open_result(path) as f:
         a = f.attrs
         n = int(a.get("frames", f["frames/time"].shape[0]))
@@ -342,7 +356,7 @@ def read_run_info(path: str | os.PathLike) -> dict:
             last_time=float(f["frames/time"][n - 1]) if n else float("nan"),
             case=str(a["case"]) if "case" in a else None,
             t_end=float(a["t_end"]) if "t_end" in a else None,
-            save_every=int(a["save_every"]) if "save_every" in a else None,
+            **_output_attrs(a),
             status=str(a["status"]),
             scene=str(a["scene"]),
             frames=n,

@@ -15,6 +15,8 @@ per chunk to read the error flags, and decides what to do:
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import os
 import sys
@@ -25,12 +27,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmps.core.config import default
 from jaxmps.core.flags import ADVICE, CAPACITY, FATAL, Flag, describe
 from jaxmps.core.step import first_carry
 from jaxmps.core.timestep import check_time_step
 from jaxmps.driver import capacities, io
 from jaxmps.driver.io import Result
-from jaxmps.driver.rollout import run_chunk
+from jaxmps.driver.rollout import MAX_RETRIES, run_chunk, run_until
 
 
 class SimulationError(RuntimeError):
@@ -156,13 +159,16 @@ class _Warnings:
             )
 
 
-def _progress_bar(enabled: bool, name: str, total: int, done: int):
-    """A tqdm bar over steps (a widget in Jupyter, a line on a terminal), or None."""
+def _progress_bar(enabled: bool, name: str, plan, done: int):
+    """A tqdm bar over steps, or frames of an adaptive run (a widget in Jupyter, a line on a
+    terminal), or None."""
     if not enabled:
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=done, unit="step", desc=name, file=sys.stderr, leave=True)
+    unit, per = ("frame", 1) if plan.adaptive else ("step", plan.save_every)
+    total, initial = plan.intervals * per, done * per
+    return tqdm(total=total, initial=initial, unit=unit, desc=name, file=sys.stderr, leave=True)
 
 
 def _show(bar, diag, state, steps: int) -> None:
@@ -199,18 +205,23 @@ def simulate(
     case: str | None = None,
     overwrite: bool = False,
     save_interval: float | None = None,
+    adaptive: bool | None = None,
 ) -> Result:
     """Run `scene` to t_end (rounded up to a whole number of output intervals).
 
-    dt: time step (default: the scene's, from the Courant and viscous limits). out: a
-    directory; `result.h5` is written there frame by frame. save_every: steps between frames
-    (default: about 50 frames), or save_interval: seconds between frames, a whole number of
-    steps (give one of the two). Returns a `Result` (also on disk when `out` is given).
-    Raises ValueError for a time step past the stability limits and SimulationError when
-    the run breaks down (the frames written so far are kept).
+    The step adapts to the flow (`timestep.next_dt`, from the scene's dt up) unless a fixed
+    step is asked for: dt given here or when the scene was built, save_every given (it counts
+    steps), or adaptive=False; a fixed step is params.dt (or dt) throughout.
+    out: a directory; `result.h5` is written there frame by frame. save_interval: seconds
+    between frames (default: about t_end / 50, a whole number of the scene's steps); with a
+    fixed step it must be a whole number of steps, or save_every gives the steps between
+    frames. An adaptive run divides each interval evenly (`rollout.run_until`). Returns a
+    `Result` (also on disk when `out` is given). Raises ValueError for a time step past the
+    stability limits and SimulationError when the run breaks down (the frames written so
+    far are kept).
 
     resume=True continues the run in `out` from its last complete frame (the scene must be
-    the one that wrote it; save_every defaults to the file's): the frames, diagnostics and
+    the one that wrote it; the output interval is the file's): the frames, diagnostics and
     probes come out identical to those of an uninterrupted run. case: TOML text of the case
     that built the scene, stored in the file so that `jaxmps run --resume` can rebuild it.
     An interruption (KeyboardInterrupt) closes the file with status "interrupted".
@@ -223,43 +234,48 @@ def simulate(
     if dt is not None:
         params = params.replace(dt=jnp.asarray(dt, dtype=config.dtype))
     check_time_step(config, params, scene.meta["u_ref"])
-    if save_interval is not None:
-        if save_every is not None:
-            raise TypeError("give save_every (steps) or save_interval (seconds), not both")
-        save_every = steps_in(save_interval, float(params.dt))
-    writer, prior = _reopen(out, scene, params, save_every) if resume else (None, None)
-    save_every, n_total = _intervals(t_end, params, prior["save_every"] if prior else save_every)
+    outputs = dict(save_every=save_every, save_interval=save_interval)
+    writer, prior = _reopen(out, scene, params, outputs) if resume else (None, None)
+    plan = _Plan.of(scene, params, t_end, dt, save_every, save_interval, adaptive, prior)
+    config = config.replace(adaptive_dt=plan.adaptive)
     if out and not resume:
         path = os.path.join(out, "result.h5")
         writer = io.Writer(
-            path, scene, params, case=case, t_end=t_end, save_every=save_every, overwrite=overwrite
+            path, scene, params, case=case, t_end=t_end, overwrite=overwrite, **plan.attrs()
         )
 
     record = _Record(writer, [p.name for p in config.probes])
     if prior is None:
-        carry = first_carry(config, state)
+        carry = first_carry(config, params, state)
         record.frame(state, carry, config)
     else:
         record.restore(prior)
-        config, state, carry = _resumed(config, state, prior)
-    done, status = int(state.step), "complete"
-    chunks = _Chunks(params, save_every, max_regrow)
+        config, state, carry = _resumed(config, params, state, prior)
+    done, status = plan.done(state), "complete"
+    chunks = _Chunks(params, plan, max_regrow)
     once = _Warnings()
-    bar = _progress_bar(progress, scene.name, n_total, done)
+    bar = _progress_bar(progress, scene.name, plan, done)
     try:
-        while done < n_total:
-            new_state, new_carry, diag, flags = chunks.run(config, state, carry)
+        while done < plan.intervals:
+            new_state, new_carry, diag, flags = chunks.run(config, state, carry, done + 1)
             if flags & CAPACITY and not flags & FATAL:  # grow, recompile, redo the chunk
                 config = chunks.grow(config, flags, diag)
-                carry = first_carry(config, state)
+                carry = first_carry(config, params, state)._replace(dt=carry.dt)
                 continue
-            _stop_if_fatal(diag, flags, done, record)
+            _stop_if_fatal(diag, flags, int(state.step), record)
+            if not len(diag.time):
+                raise SimulationError(
+                    f"no step from t = {float(state.time):.5g} s stays within the Courant limit "
+                    f"{config.limits.courant_limit} after {MAX_RETRIES} shorter tries; the flow "
+                    "is blowing up: reduce dt or enable collisions"
+                )
             once.check(diag, flags, config)
             state, carry = new_state, new_carry
-            done += save_every
             record.chunk(diag)
-            record.frame(state, carry, config)
-            _show(bar, diag, state, save_every)
+            if plan.reached(state, done + 1):
+                done += 1
+                record.frame(state, carry, config)
+                _show(bar, diag, state, plan.save_every or 1)
     except BaseException as exc:
         status = _status_of(exc)
         raise
@@ -276,6 +292,77 @@ def simulate(
     return record.result(scene, config, params, diagnostics, status, summary, case)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """The output intervals of a run: save_every steps of a fixed dt each, or save_interval
+    seconds of adaptive steps each (frame k at k save_interval), `intervals` of them."""
+
+    adaptive: bool
+    intervals: int
+    save_every: int | None = None
+    save_interval: float | None = None
+
+    @classmethod
+    def of(cls, scene, params, t_end, dt, save_every, save_interval, adaptive, prior) -> _Plan:
+        if prior is not None:  # the file's
+            save_every, save_interval = prior["save_every"], prior["save_interval"]
+            adaptive = save_every is None
+        fixed_by = _fixed_by(scene, dt, save_every)
+        if adaptive is None:
+            adaptive = fixed_by is None
+        elif adaptive and fixed_by:
+            raise TypeError(f"adaptive=True, but {fixed_by} fixes the step; leave one out")
+        if save_every is not None and save_interval is not None and prior is None:
+            raise TypeError("give save_every (steps) or save_interval (seconds), not both")
+        if not adaptive:
+            if save_interval is not None:
+                save_every = steps_in(save_interval, float(params.dt))
+            save_every, n_total = _intervals(t_end, params, save_every)
+            return cls(False, n_total // save_every, save_every=save_every)
+        if save_interval is None:  # ~50 frames, a whole number of the scene's steps
+            dt_ref = float(params.dt_ref)
+            save_interval = max(1, round(t_end / 50 / dt_ref)) * dt_ref
+        elif (
+            not _is_number(save_interval) or not math.isfinite(save_interval) or save_interval <= 0
+        ):
+            raise ValueError(
+                f"save_interval must be a finite number of seconds > 0, got {save_interval!r}"
+            )
+        intervals = max(1, math.ceil(t_end / save_interval - 1e-9))
+        return cls(True, intervals, save_interval=float(save_interval))
+
+    def attrs(self) -> dict:
+        return dict(save_every=self.save_every, save_interval=self.save_interval)
+
+    def target(self, k: int) -> float:
+        """The time of frame k of an adaptive run [s]."""
+        return k * self.save_interval
+
+    def done(self, state) -> int:
+        """The intervals a state at a frame has completed."""
+        if self.adaptive:
+            return round(float(state.time) / self.save_interval)
+        return int(state.step) // self.save_every
+
+    def reached(self, state, k: int) -> bool:
+        """Whether the chunk just run ended interval k (an adaptive chunk may end early);
+        the time compared in the state's own precision, in which the last step set it."""
+        if not self.adaptive:
+            return True
+        return state.time >= np.asarray(self.target(k), dtype=state.time.dtype)
+
+
+def _fixed_by(scene, dt, save_every) -> str | None:
+    """What fixes a run's step, if anything: dt given, save_every given, or the scene's dt."""
+    if dt is not None:
+        return "dt"
+    if save_every is not None:
+        return "save_every (a number of steps)"
+    if scene.meta.get("dt_fixed"):
+        return "the dt the scene was built with"
+    return None
+
+
 def _intervals(t_end: float, params, save_every: int | None) -> tuple[int, int]:
     """(steps per frame, steps of the run): about 50 frames by default, and t_end rounded up
     to a whole number of frames."""
@@ -284,26 +371,37 @@ def _intervals(t_end: float, params, save_every: int | None) -> tuple[int, int]:
     return save_every, math.ceil(n_total / save_every) * save_every
 
 
-class _Chunks:
-    """The compiled chunk of `save_every` steps for each Config a run meets, its compile and
-    run times, and the capacity regrowths that changed the Config."""
+ADAPTIVE_BUFFER = 256  # adaptive steps per compiled call at most (their diagnostics' room)
 
-    def __init__(self, params, save_every: int, max_regrow: int) -> None:
-        self.params, self.save_every, self.max_regrow = params, save_every, max_regrow
+
+class _Chunks:
+    """The compiled chunk for each Config a run meets (`rollout.run_chunk` of save_every
+    fixed steps, or `rollout.run_until` the next frame's time), its compile and run times,
+    and the capacity regrowths that changed the Config."""
+
+    def __init__(self, params, plan: _Plan, max_regrow: int) -> None:
+        self.params, self.plan, self.max_regrow = params, plan, max_regrow
         self.compiled: dict = {}
         self.timing = {"compile": 0.0, "run": 0.0}
         self.regrows = 0
 
-    def run(self, config, state, carry):
-        """(state, carry, diagnostics on the host, their flags OR-ed) after one chunk."""
+    def run(self, config, state, carry, k: int):
+        """(state, carry, diagnostics on the host, their flags OR-ed) after one chunk towards
+        the end of interval k."""
+        if self.plan.adaptive:
+            args = (state, carry, jnp.asarray(self.plan.target(k), state.time.dtype))
+            function, static = run_until, ADAPTIVE_BUFFER
+        else:
+            args, function, static = (state, carry), run_chunk, self.plan.save_every
         if config not in self.compiled:
             t0 = clock.perf_counter()
-            lowered = run_chunk.lower(config, self.params, state, carry, self.save_every)
+            lowered = function.lower(config, self.params, *args, static)
             self.compiled[config] = lowered.compile()
             self.timing["compile"] += clock.perf_counter() - t0
         t0 = clock.perf_counter()
-        new_state, new_carry, diag = self.compiled[config](self.params, state, carry)
-        diag = jax.tree_util.tree_map(np.asarray, diag)
+        new_state, new_carry, diag, *taken = self.compiled[config](self.params, *args)
+        n = int(taken[0]) if taken else None
+        diag = jax.tree_util.tree_map(lambda a: np.asarray(a)[:n], diag)
         self.timing["run"] += clock.perf_counter() - t0
         return new_state, new_carry, diag, int(np.bitwise_or.reduce(diag.flags))
 
@@ -319,19 +417,19 @@ class _Chunks:
         return capacities.grow(config, flags, diag)
 
 
-def _reopen(out, scene, params, save_every) -> tuple[io.Writer, dict]:
+def _reopen(out, scene, params, outputs: dict) -> tuple[io.Writer, dict]:
     """The result file in `out` being resumed, truncated to its last complete frame."""
     if not out:
         raise ValueError("resume=True needs out, the directory of the run to continue")
     writer = io.Writer.reopen(os.path.join(out, "result.h5"))
     try:
-        return writer, _restart_point(writer, scene, params, save_every)
+        return writer, _restart_point(writer, scene, params, outputs)
     except BaseException:
         writer.file.close()
         raise
 
 
-def _resumed(config, state, prior: dict):
+def _resumed(config, params, state, prior: dict):
     """The config (with the capacities the run had grown), state and carry at the last
     complete frame of a resumed run."""
     config = config.replace(**prior["capacity"])
@@ -343,14 +441,19 @@ def _resumed(config, state, prior: dict):
         time=jnp.asarray(last["time"][-1], dtype=state.time.dtype),
         step=jnp.asarray(last["step"][-1], dtype=state.step.dtype),
     )
-    return config, state, _stored_carry(config, state, prior["carry"])
+    return config, state, _stored_carry(config, params, state, prior["carry"])
 
 
 def _summary(scene, config, params, record, diagnostics, timing, regrows) -> dict:
     steps = record.steps
+    dts = diagnostics.get("dt", np.zeros(0)) if diagnostics else np.zeros(0)
+    adaptive = config.limits.adaptive_dt
     return {
         "steps": steps,
-        "dt": float(params.dt),
+        "dt": float(np.median(dts)) if adaptive and len(dts) else float(params.dt),
+        "adaptive_dt": adaptive,
+        "dt_min": float(dts.min()) if len(dts) else float(params.dt),
+        "dt_max": float(dts.max()) if len(dts) else float(params.dt),
         "particles": scene.config.n_total,
         "fluid_particles": scene.config.n_fluid,
         "compile_time_s": timing["compile"],
@@ -415,14 +518,16 @@ def _check_run_arguments(t_end, dt, save_every, out) -> None:
             raise ValueError(f"out = {path!r} lies under the file {probe!r}; give a directory")
 
 
-def _stored_carry(config, state, leaves: list | None):
+def _stored_carry(config, params, state, leaves: list | None):
     """The carry a file stored with its last frame, in the structure `first_carry` gives for
     this config (a file without one: a fresh carry, so the resumed run starts its solver
     afresh)."""
-    fresh = first_carry(config, state)
+    fresh = first_carry(config, params, state)
     if leaves is None:
         return fresh
     template, treedef = jax.tree_util.tree_flatten(fresh)
+    if len(leaves) == len(template) - 1:  # written before the carry held the next step
+        leaves = [*leaves, template[-1]]
     if [np.shape(a) for a in template] != [np.shape(a) for a in leaves]:
         raise ValueError("the carry stored in the result file does not fit this scene")
     return jax.tree_util.tree_unflatten(
@@ -430,21 +535,32 @@ def _stored_carry(config, state, leaves: list | None):
     )
 
 
-def _restart_point(writer, scene, params, save_every: int | None) -> dict:
+def _restart_point(writer, scene, params, outputs: dict) -> dict:
     """Truncate a result file to its last complete frame and check that `scene` (with
-    `params`) is the one that wrote it."""
-    import json
-
+    `params`) is the one that wrote it, and that the output interval asked for (if any) is
+    the file's."""
     info = writer.restart()
-    if info["config"] != json.dumps(scene.config.to_dict()):
+    if not _same_config(info["config"], scene.config):
         raise ValueError(
             f"{writer.path} was written by a different scene configuration; resume it with the "
             "scene that wrote it (jaxmps run --resume rebuilds it from the stored case)"
         )
     if info["params"] != json.dumps(params.to_dict()):
         raise ValueError(f"{writer.path} was written with different parameters (dt, gamma, ...)")
-    if save_every is not None and save_every != info["save_every"]:
-        raise ValueError(
-            f"save_every = {save_every} differs from the run's {info['save_every']}; leave it out"
-        )
+    for name, value in outputs.items():
+        if value is not None and value != info[name]:
+            raise ValueError(f"{name} = {value} differs from the run's {info[name]}; leave it out")
     return info
+
+
+def _same_config(stored: str, config) -> bool:
+    """Whether a file's config (JSON) is `config`'s; a setting the file does not name (it
+    was written before the setting existed) must have its default."""
+    old, new = json.loads(stored), json.loads(json.dumps(config.to_dict()))
+    missing = set(new) - set(old)
+    defaults = json.loads(json.dumps({k: default(k) for k in missing}))
+    return (
+        all(new[k] == defaults[k] for k in missing)
+        and all(old[k] == new[k] for k in old)
+        and set(old) <= set(new)
+    )

@@ -158,6 +158,7 @@ def assemble_scene(
     p = dict(params or {})
     nu = p.get("nu", 1.0e-6)
     check_motion(p.get("motion"))
+    dt_fixed = dt is not None  # a dt given fixes the step (simulate: adaptive otherwise)
     if dt is None:
         dt = default_dt(config, u_ref, nu)
     p.setdefault("dt_ref", default_dt(config, u_ref, nu))
@@ -175,7 +176,7 @@ def assemble_scene(
         time=jnp.asarray(0.0, config.dtype),
         step=jnp.asarray(0, jnp.int32),
     )
-    meta = dict(meta, u_ref=u_ref, wall_normals=normals.tolist())
+    meta = dict(meta, u_ref=u_ref, dt_fixed=dt_fixed, wall_normals=normals.tolist())
     return Scene(name, config, p_obj, state, kinds, meta)
 
 

@@ -1,0 +1,112 @@
+"""Time to solution: the adaptive step against the fixed one, same scene, same machine.
+
+    python -m experiments.benchmarks.adaptive_ab [--cases dam_break rest sloshing]
+        [--ratios 1 2 3] [--tag NAME]
+
+Each case runs with the fixed step (the scene's Courant step) and with the adaptive step at
+each ceiling `max_dt_ratio` r (dt <= r dt_ref), in one process, compile excluded: steps, run
+time per simulated second, its ratio to the fixed run, and the case's accuracy:
+- dam_break: Martin & Moyce's a x 2a column at a/20 to t = 0.4 s, the front's RMS error
+  after the best time shift (in a);
+- rest: a 0.4 m x 0.2 m tank at rest at h/20 for 1 s, the interior pressure noise (RMS of
+  p - rho g d over rho g h) and the bottom pressure error;
+- sloshing: Faltinsen et al.'s tank (L = 1.74 m, h = 0.6 m, sway 0.032 m at T = 1.3 s) at
+  l0 = 0.03 m for 3 s, the RMS difference of the left elevation from the fixed run's, over
+  the fixed run's RMS elevation.
+Writes results/adaptive_ab[_TAG].{md,csv}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+import jaxmps
+from experiments.benchmarks import write_table
+from jaxmps import scenes
+from jaxmps.core.motion import Sway
+from jaxmps.core.probes import LevelProbe
+from jaxmps.post import validation
+
+
+def _dam_break(**options):
+    return scenes.dam_break(l0=0.146 / 20, **options), 0.4
+
+
+def _rest(**options):
+    return scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, **options), 1.0
+
+
+def _sloshing(**options):
+    L = 1.74
+    s = scenes.sloshing(
+        length=L,
+        depth=0.6,
+        height=1.2,
+        l0=0.03,
+        motion=Sway(0.032, 2 * math.pi / 1.3),
+        probes=[LevelProbe("eta_left", 0.05)],
+        **options,
+    )
+    return s, 3.0
+
+
+CASES = {"dam_break": _dam_break, "rest": _rest, "sloshing": _sloshing}
+
+
+def _accuracy(case: str, r, fixed) -> dict:
+    if case == "dam_break":
+        return {"front_rms_shifted": validation.dam_break_errors(r)["rms_shifted"]}
+    if case == "rest":
+        e = validation.hydrostatic_errors(r)
+        return {
+            "noise_rms_rhogh": e["interior_noise"],
+            "bottom_p_error": e["bottom_pressure_error"],
+        }
+    if fixed is None:
+        return {"eta_rms_vs_fixed": 0.0}
+    a, b = (x.probes["eta_left"] for x in (r, fixed))
+    eta = np.interp(b["time"], a["time"], a["value"])
+    level = b["value"] - b["value"][0]
+    return {
+        "eta_rms_vs_fixed": float(np.sqrt(np.mean((eta - b["value"]) ** 2) / np.mean(level**2)))
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--ratios", nargs="+", type=float, default=[1.0, 2.0, 3.0])
+    ap.add_argument("--tag", default="")
+    args = ap.parse_args()
+    rows = []
+    for case in args.cases:
+        fixed = None
+        for ratio in [None, *args.ratios]:
+            options = {} if ratio is None else dict(max_dt_ratio=ratio)
+            s, t_end = CASES[case](**options)
+            r = jaxmps.simulate(s, t_end, adaptive=ratio is not None, progress=False)
+            sm = r.summary
+            row = dict(
+                case=case,
+                step="fixed" if ratio is None else f"adaptive r={ratio:g}",
+                fluid=s.config.n_fluid,
+                steps=sm["steps"],
+                dt_min_ms=1e3 * sm["dt_min"],
+                dt_max_ms=1e3 * sm["dt_max"],
+                run_s_per_s=sm["run_time_s"] / t_end,
+                courant_max=float(r.diagnostics["courant"].max()),
+                **_accuracy(case, r, fixed),
+            )
+            if ratio is None:
+                fixed, base = r, row["run_s_per_s"]
+            row["speedup"] = base / row["run_s_per_s"]
+            rows.append(row)
+            print(row, flush=True)
+    write_table("adaptive_ab" + (f"_{args.tag}" if args.tag else ""), rows)
+
+
+if __name__ == "__main__":
+    main()
