@@ -4,7 +4,8 @@
         [--ratios 1 2 3] [--tag NAME]
 
 Each case runs with the fixed step (the scene's Courant step) and with the adaptive step at
-each ceiling `max_dt_ratio` r (dt <= r dt_ref), in one process, compile excluded: steps, run
+each ceiling `max_dt_ratio` r (dt <= r dt_ref), in one process, compile excluded: steps (and
+those taken again past the Courant limit), run
 time per simulated second, its ratio to the fixed run, and the case's accuracy:
 - dam_break: Martin & Moyce's a x 2a column at a/20 to t = 0.4 s, the front's RMS error
   after the best time shift (in a);
@@ -94,6 +95,7 @@ def main() -> None:
                 step="fixed" if ratio is None else f"adaptive r={ratio:g}",
                 fluid=s.config.n_fluid,
                 steps=sm["steps"],
+                retried=sm.get("retried_steps", 0),
                 dt_min_ms=1e3 * sm["dt_min"],
                 dt_max_ms=1e3 * sm["dt_max"],
                 run_s_per_s=sm["run_time_s"] / t_end,

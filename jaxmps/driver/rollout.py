@@ -64,10 +64,11 @@ MAX_RETRIES = 16  # shortened retries of steps past the Courant limit per call, 
 @functools.partial(jax.jit, static_argnums=(0, 5))
 def run_until(
     config: Config, params: Params, state: State, carry: Carry, t_end: jnp.ndarray, n_buf: int
-) -> tuple[State, Carry, Diagnostics, jnp.ndarray]:
+) -> tuple[State, Carry, Diagnostics, jnp.ndarray, jnp.ndarray]:
     """Adaptive steps (Config.adaptive_dt) from `carry` until the state's time is t_end, or
     n_buf steps are taken, or a step raised a capacity or fatal flag: (state, carry,
-    Diagnostics with room for n_buf steps, the number taken). Call again to go on.
+    Diagnostics with room for n_buf steps, the number taken, the number taken again).
+    Call again to go on.
 
     Each step divides what is left of the interval evenly, dt = left / ceil(left / dt_p)
     with dt_p the carried proposal (`timestep.next_dt`), so the last step lands on t_end
@@ -103,10 +104,10 @@ def run_until(
         return pick(new, s), pick(new_c, again), buf, k + taken, flags, retries + 1 - taken
 
     zero = jnp.zeros((), jnp.int32)
-    state, carry, buffer, taken, _, _ = jax.lax.while_loop(
+    state, carry, buffer, taken, _, retried = jax.lax.while_loop(
         going, body, (state, carry, buffer, zero, zero, zero)
     )
-    return state, carry, buffer, taken
+    return state, carry, buffer, taken, retried
 
 
 @functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))

@@ -283,9 +283,7 @@ def simulate(
         if bar is not None:
             bar.close()
         diagnostics = record.all_diagnostics()
-        summary = _summary(
-            scene, config, params, record, diagnostics, chunks.timing, chunks.regrows
-        )
+        summary = _summary(scene, config, params, record, diagnostics, chunks)
         if writer:
             writer.close(status, summary)
     case = case if prior is None else prior["case"]
@@ -384,6 +382,7 @@ class _Chunks:
         self.compiled: dict = {}
         self.timing = {"compile": 0.0, "run": 0.0}
         self.regrows = 0
+        self.retried = 0  # adaptive steps past the Courant limit, taken again shorter
 
     def run(self, config, state, carry, k: int):
         """(state, carry, diagnostics on the host, their flags OR-ed) after one chunk towards
@@ -399,8 +398,9 @@ class _Chunks:
             self.compiled[config] = lowered.compile()
             self.timing["compile"] += clock.perf_counter() - t0
         t0 = clock.perf_counter()
-        new_state, new_carry, diag, *taken = self.compiled[config](self.params, *args)
-        n = int(taken[0]) if taken else None
+        new_state, new_carry, diag, *counts = self.compiled[config](self.params, *args)
+        n = int(counts[0]) if counts else None
+        self.retried += int(counts[1]) if counts else 0
         diag = jax.tree_util.tree_map(lambda a: np.asarray(a)[:n], diag)
         self.timing["run"] += clock.perf_counter() - t0
         return new_state, new_carry, diag, int(np.bitwise_or.reduce(diag.flags))
@@ -444,7 +444,8 @@ def _resumed(config, params, state, prior: dict):
     return config, state, _stored_carry(config, params, state, prior["carry"])
 
 
-def _summary(scene, config, params, record, diagnostics, timing, regrows) -> dict:
+def _summary(scene, config, params, record, diagnostics, chunks) -> dict:
+    timing = chunks.timing
     steps = record.steps
     dts = diagnostics.get("dt", np.zeros(0)) if diagnostics else np.zeros(0)
     adaptive = config.limits.adaptive_dt
@@ -462,7 +463,8 @@ def _summary(scene, config, params, record, diagnostics, timing, regrows) -> dic
         "mean_cg_iterations": float(diagnostics["cg_iterations"].mean())
         if diagnostics
         else float("nan"),
-        "regrows": regrows,
+        "regrows": chunks.regrows,
+        "retried_steps": chunks.retried,
         "escaped_particles": int(diagnostics["escaped"][-1]) if diagnostics else 0,
         **config.capacities(),
     }
