@@ -45,22 +45,26 @@ def test_trajectory_is_the_same_whatever_the_output_interval(method, preconditio
         assert 0 < built.sum() < STEPS
 
 
-def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch):
-    scene = _scene("sun", "multigrid")
-    full = _run(scene, 7, out=tmp_path / "full")
-    original = io.Writer.frame
-    calls = {"n": 0}
+def _interrupt_at_frame(monkeypatch, n: int, run) -> None:
+    """`run()` stopped by a KeyboardInterrupt while its n-th frame is written."""
+    original, calls = io.Writer.frame, {"n": 0}
 
-    def frame(self, *args, **kwargs):  # stop while the 23rd frame is written
+    def frame(self, *args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 23:
+        if calls["n"] == n:
             raise KeyboardInterrupt
         return original(self, *args, **kwargs)
 
     with monkeypatch.context() as m:
         m.setattr(io.Writer, "frame", frame)
         with pytest.raises(KeyboardInterrupt):
-            _run(scene, 7, out=tmp_path / "cut")
+            run()
+
+
+def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch):
+    scene = _scene("sun", "multigrid")
+    full = _run(scene, 7, out=tmp_path / "full")
+    _interrupt_at_frame(monkeypatch, 23, lambda: _run(scene, 7, out=tmp_path / "cut"))
     assert io.read_run_info(tmp_path / "cut" / "result.h5")["frames"] == 22
     resumed = _run(scene, 7, out=tmp_path / "cut", resume=True)
     for name in ("times", "steps", *FIELDS):
@@ -77,18 +81,7 @@ def test_resumed_adaptive_run_equals_the_uninterrupted_one(tmp_path, monkeypatch
     )
     full = run(tmp_path / "full")
     assert full.summary["adaptive_dt"] and full.summary["dt_min"] < full.summary["dt_max"]
-    original, calls = io.Writer.frame, {"n": 0}
-
-    def frame(self, *args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 12:
-            raise KeyboardInterrupt
-        return original(self, *args, **kwargs)
-
-    with monkeypatch.context() as m:
-        m.setattr(io.Writer, "frame", frame)
-        with pytest.raises(KeyboardInterrupt):
-            run(tmp_path / "cut")
+    _interrupt_at_frame(monkeypatch, 12, lambda: run(tmp_path / "cut"))
     resumed = run(tmp_path / "cut", resume=True)
     for name in ("times", "steps", *FIELDS):
         assert np.array_equal(getattr(full, name), getattr(resumed, name)), name
