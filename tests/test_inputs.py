@@ -227,7 +227,7 @@ def test_records_are_never_echoed_and_devices_or_huge_files_not_read(tmp_path, m
         for k, name in enumerate(["secret.txt", "/dev/zero", "big.csv", "ok.csv"])
     )
     (tmp_path / "case.toml").write_text(f'[scene]\nname = "hydrostatic"\n{entries}')
-    case = casefile.load_case(tmp_path / "case.toml")
+    case = casefile.load_case(tmp_path / "case.toml", allowed=["/dev/zero"])
     monkeypatch.setattr(casefile, "RECORD_LIMIT", 2000)
     refs, problems = casefile.experiment_references(case)
     assert list(refs) == ["p3"]
@@ -236,6 +236,49 @@ def test_records_are_never_echoed_and_devices_or_huge_files_not_read(tmp_path, m
     assert "line 2 is not columns of numbers" in text and "hunter2" not in text
     assert "not a regular file" in text
     assert "more than a record's" in text
+
+
+def test_records_outside_the_case_folder_are_refused_unless_allowed(tmp_path, capsys):
+    (tmp_path / "outside.csv").write_text("0,1\n1,2\n")
+    folder = tmp_path / "case"
+    (folder / "data").mkdir(parents=True)
+    (folder / "data" / "inside.csv").write_text("0,1\n1,2\n")
+    (folder / "data" / "link.csv").symlink_to(tmp_path / "outside.csv")
+    for name in ("../outside.csv", str(tmp_path / "outside.csv"), "data/link.csv"):
+        (folder / "case.toml").write_text(
+            f'[scene]\nname = "hydrostatic"\n[[experiment]]\nfile = "{name}"\nprobe = "p"\n'
+        )
+        with pytest.raises(casefile.CaseError, match="outside the case file's folder"):
+            casefile.load_case(folder / "case.toml")
+        case = casefile.load_case(folder / "case.toml", allowed=[tmp_path / "outside.csv"])
+        assert casefile.experiment_references(case)[0]["p"][1].tolist() == [1.0, 2.0]
+    (folder / "case.toml").write_text(
+        '[scene]\nname = "hydrostatic"\n[[experiment]]\nfile = "data/inside.csv"\nprobe = "p"\n'
+    )
+    assert casefile.experiment_references(casefile.load_case(folder / "case.toml"))[0]
+    (folder / "case.toml").write_text(
+        '[scene]\nname = "hydrostatic"\n[[experiment]]\nfile = "../outside.csv"\nprobe = "p"\n'
+    )
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit, match="--allow-record"):
+        cli.main(["run", str(folder / "case.toml"), "--out", str(out)])
+    assert not out.exists()
+
+
+def test_the_projects_case_files_read_their_records_from_their_own_folder():
+    import glob
+    import os
+
+    cases = glob.glob(
+        os.path.join(
+            os.path.dirname(__file__), "..", "experiments", "validation", "cases", "*.toml"
+        )
+    )
+    assert len(cases) >= 8
+    for path in cases:
+        case = casefile.load_case(path)
+        refs, problems = casefile.experiment_references(case)
+        assert not problems and len(refs) == len(case.experiment), path
 
 
 def test_save_interval_of_a_fixed_step_gives_the_frames_of_the_same_steps(tank):

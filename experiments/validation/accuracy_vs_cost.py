@@ -82,7 +82,7 @@ def lobovsky(method, n):
     m_sim = impact_metrics(sim["time"] * scale, sim["value"] / (RHO * G * H))
     data = np.loadtxt(
         os.path.join(
-            os.path.dirname(RESULTS), "data", "lobovsky_2014", "pressure_H300_sensor_1.dat"
+            os.path.dirname(RESULTS), "cases", "data", "lobovsky_2014", "pressure_H300_sensor_1.dat"
         )
     )
     m_exp = impact_metrics(data[:, 0], data[:, 1])

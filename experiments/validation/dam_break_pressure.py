@@ -31,7 +31,7 @@ import jaxmps  # noqa: E402
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes  # noqa: E402
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cases", "data")
 RHO, G = 1000.0, 9.81
 
 

@@ -32,7 +32,7 @@ from jaxmps import scenes  # noqa: E402
 from jaxmps.core.motion import Pitch, Sway  # noqa: E402
 from jaxmps.core.probes import LevelProbe, PressureProbe  # noqa: E402
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cases", "data")
 
 
 def load_csv(name: str) -> np.ndarray:

@@ -25,7 +25,7 @@
     dir = "results/my-case"
     save_interval = 0.02         # seconds between frames (or save_every: steps, fixed dt)
     [[experiment]]               # measured records to overlay on `jaxmps plot`
-    file = "../data/zhou_1999_p2.csv"   # relative to this case file
+    file = "data/zhou_1999_p2.csv"      # inside this case file's folder
     probe = "P2"                 # the probe it is drawn with
     time_offset = 3.29           # plotted at t * time_scale - time_offset,
     value_scale = 1.0            # v * value_scale + value_offset
@@ -176,6 +176,8 @@ class Case:
     output: dict = field(default_factory=dict)
     experiment: list = field(default_factory=list)
     base_dir: str = field(default=".", compare=False)
+    confined: bool = field(default=False, compare=False)  # records only from base_dir's tree
+    allowed: frozenset = field(default=frozenset(), compare=False)  # ... or these files
 
     @property
     def run_t_end(self) -> float:
@@ -183,8 +185,21 @@ class Case:
         return self.t_end if self.t_end is not None else scenes.default_t_end(self.scene)
 
     def experiment_path(self, entry: dict) -> str:
-        """The data file of an [[experiment]] entry (relative to the case file's directory)."""
-        return os.path.normpath(os.path.join(self.base_dir, entry["file"]))
+        """The data file of an [[experiment]] entry (relative to the case file's directory).
+        A case read from a file (`load_case`) may name only files inside the folder tree of
+        the case file (links followed), or files the user allowed by name on the command
+        line (`--allow-record`): a case file from elsewhere cannot make jaxmps read, say,
+        a key file. Raises CaseError otherwise."""
+        path = os.path.normpath(os.path.join(self.base_dir, entry["file"]))
+        real = os.path.realpath(path)
+        root = os.path.realpath(self.base_dir)
+        if self.confined and os.path.commonpath([real, root]) != root and real not in self.allowed:
+            raise CaseError(
+                f"[[experiment]] file {entry['file']!r} lies outside the case file's folder "
+                f"{self.base_dir}: put the record in that folder (or below it), or allow it "
+                f"with --allow-record {real}"
+            )
+        return path
 
     def resolved(self) -> Case:
         """A copy with absolute experiment paths (to store beside a result)."""
@@ -370,8 +385,10 @@ def loads_case(text: str, base_dir: str = ".") -> Case:
     return parse_case(data, base_dir)
 
 
-def load_case(path: str | os.PathLike) -> Case:
-    """Read a TOML case file; relative experiment paths are taken from its directory."""
+def load_case(path: str | os.PathLike, allowed=()) -> Case:
+    """Read a TOML case file; relative experiment paths are taken from its directory, and
+    every record must lie in its folder tree or be one of `allowed` (`Case.experiment_path`,
+    checked here, before anything runs)."""
     path = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as f:
@@ -383,7 +400,12 @@ def load_case(path: str | os.PathLike) -> Case:
             f"case file {path!r} is not UTF-8 text (byte {exc.start}); save it as UTF-8"
         ) from None
     try:
-        return loads_case(text, os.path.dirname(os.path.abspath(path)))
+        case = loads_case(text, os.path.dirname(os.path.abspath(path)))
+        allowed = frozenset(os.path.realpath(a) for a in allowed)
+        case = dataclasses.replace(case, confined=True, allowed=allowed)
+        for entry in case.experiment:
+            case.experiment_path(entry)
+        return case
     except CaseError as exc:
         raise CaseError(f"{path}: {exc}") from None
 

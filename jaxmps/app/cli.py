@@ -83,7 +83,7 @@ def case_for_args(args: argparse.Namespace) -> tuple[casefile.Case, str]:
     file with the command-line options on top) and the name of its default output folder."""
     if _is_case_file(args.scene):
         try:
-            case = casefile.load_case(args.scene)
+            case = casefile.load_case(args.scene, getattr(args, "allow_record", None) or ())
             casefile.apply_overrides(case, parse_overrides(case.scene, args.set or []))
         except CaseError as exc:
             raise SystemExit(f"invalid case: {exc}") from None
@@ -445,6 +445,12 @@ def main(argv: list[str] | None = None) -> int:
         help="seconds between frames (default t_end/50; with --dt a whole number of steps)",
     )
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
+    p.add_argument(
+        "--allow-record",
+        action="append",
+        metavar="FILE",
+        help="a measured record outside the case file's folder that its [[experiment]] may read",
+    )
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument(
         "--overwrite",
@@ -496,6 +502,7 @@ def main(argv: list[str] | None = None) -> int:
         help="truncated backpropagation over windows of this many steps (for long rollouts)",
     )
     c.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene/config parameter")
+    c.add_argument("--allow-record", action="append", metavar="FILE", help="as for jaxmps run")
     c.add_argument("--out", default=None, help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
