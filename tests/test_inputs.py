@@ -27,9 +27,9 @@ def tank():
         ("rho", 0.0, "rho must be finite and > 0"),
         ("rho", -1000.0, "rho must be finite and > 0"),
         ("nu", -1.0, "nu must be finite and >= 0"),
-        ("gravity", math.nan, "gravity must be two finite components"),
+        ("gravity", math.nan, "gravity must be finite"),
         ("gamma", -0.1, "gamma must be finite and >= 0"),
-        ("courant_limit", -1.0, "courant_limit must be > 0"),
+        ("courant_limit", -1.0, "courant_limit must lie in"),
         ("collision_restitution", 2.0, "collision_restitution must lie in [0, 1]"),
     ],
 )

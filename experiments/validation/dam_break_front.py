@@ -20,8 +20,9 @@ import jaxmps
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes
 from jaxmps.post import plotting, validation
+from jaxmps.scenes.dam_break import A_KOSHIZUKA_OKA
 
-A = scenes.dam_break.__defaults__[0]
+A = A_KOSHIZUKA_OKA
 
 
 def main() -> None:

@@ -415,6 +415,12 @@ def main(argv: list[str] | None = None) -> int:
     # the command owns its process: float64 scenes are the default, so x64 is on from the
     # start (jaxmps.core.precision would otherwise switch it on, with a notice, at the first scene)
     jax.config.update("jax_enable_x64", True)
+    args = build_parser().parse_args(argv)
+    return _run_parsed(args, own_process=argv is None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line: run, animate, plot, calibrate."""
     parser = argparse.ArgumentParser(prog="jaxmps", description="2D MPS free-surface flow on JAX")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser(
@@ -508,7 +514,12 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
     _add_cache_options(c)
     c.set_defaults(func=calibrate_command)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _run_parsed(args: argparse.Namespace, own_process: bool) -> int:
+    """The command `args` names, with its compile cache set up first (own_process: called
+    as the `jaxmps` command, which may leave at once after Ctrl-C)."""
     if hasattr(args, "no_cache"):  # before anything compiles
         from jaxmps.driver import compile_cache
 
@@ -528,7 +539,7 @@ def main(argv: list[str] | None = None) -> int:
     except (io.ResultFileError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    if rc == INTERRUPTED and argv is None:
+    if rc == INTERRUPTED and own_process:
         # Ctrl-C: the result file is closed by now. Interrupting XLA (in a compilation, say)
         # can leave it in a state that crashes at interpreter teardown, so leave directly.
         sys.stdout.flush()

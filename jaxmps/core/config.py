@@ -63,6 +63,34 @@ def _refuse(problems: list[str]) -> None:
         raise ValueError("invalid Config: " + "; ".join(problems))
 
 
+_KINDS = {
+    "float": (lambda v: _real(v), "a number"),
+    "int": (lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool), "an int"),
+    "bool": (lambda v: isinstance(v, (bool, np.bool_)), "true or false"),
+    "str": (lambda v: isinstance(v, str), "a string"),
+}
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _check_types(part) -> None:
+    """Refuse, by name, a field whose value is not of its declared kind (a string where a
+    number belongs, say), before any range check compares it."""
+    problems = []
+    for f in dataclasses.fields(part):
+        kind, optional = f.type.removesuffix(" | None"), f.type.endswith(" | None")
+        value = getattr(part, f.name)
+        if kind not in _KINDS or (optional and value is None):
+            continue
+        accepts, words = _KINDS[kind]
+        if not accepts(value):
+            problems.append(f"{f.name} must be {words}, got {value!r}")
+    if problems:
+        raise TypeError("invalid Config: " + "; ".join(problems))
+
+
 def _choices(part, choices: dict[str, tuple]) -> list[str]:
     return [
         f"{name} must be one of {allowed}, got {getattr(part, name)!r}"
@@ -131,6 +159,7 @@ class Method:
     neighbor_search: str = "cell"
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
         if not (0 < self.re_density and 0 < self.re_laplacian):
             problems.append("re_density and re_laplacian must be > 0 (in units of l0)")
@@ -186,6 +215,7 @@ class Search:
     block_size: int = 4096
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
         if self.skin < 0:
             problems.append(f"skin must be >= 0, got {self.skin}")
@@ -223,6 +253,7 @@ class Capacity:
     row_capacity: int = 64
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
         if self.max_neighbors < 1 or self.row_capacity < 1:
             problems.append("max_neighbors and row_capacity must be >= 1")
@@ -279,6 +310,7 @@ class PPE:
     mg_reuse: int = 10
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
         if self.cg_tol is not None and not 0 < self.cg_tol < 1:
             problems.append(f"cg_tol must lie in (0, 1) or be None, got {self.cg_tol}")
@@ -320,15 +352,19 @@ class Limits:
     max_dt_ratio: float = 1.0
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
-        if not self.courant_limit > 0:
-            problems.append(f"courant_limit must be > 0, got {self.courant_limit}")
+        # ranges in which a step is neither absurdly short (a run that never ends) nor one
+        # that carries a particle past its neighbours
+        for name, lo, hi in (
+            ("courant_limit", 1e-3, 1.0),
+            ("force_limit", 1e-3, 10.0),
+            ("max_dt_ratio", 1e-3, 100.0),
+        ):
+            if not lo <= getattr(self, name) <= hi:
+                problems.append(f"{name} must lie in [{lo:g}, {hi:g}], got {getattr(self, name)}")
         if not 0 <= self.escape_limit < 1:
             problems.append(f"escape_limit must lie in [0, 1) (a fraction): {self.escape_limit}")
-        if not self.force_limit > 0:
-            problems.append(f"force_limit must be > 0, got {self.force_limit}")
-        if not self.max_dt_ratio > 0:
-            problems.append(f"max_dt_ratio must be > 0, got {self.max_dt_ratio}")
         _refuse(problems)
 
 
@@ -449,6 +485,7 @@ class Config:
     limits: Limits = Limits()
 
     def __post_init__(self) -> None:
+        _check_types(self)
         problems = []
         if min(self.n_fluid, self.n_wall, self.n_dummy) < 0 or self.n_fluid == 0:
             problems.append("particle counts must be >= 0 with at least one fluid particle")

@@ -104,6 +104,8 @@ def check_physical(values: dict) -> None:
         if name not in values or values[name] is None:
             continue
         try:
+            if isinstance(values[name], (str, bytes, bool, np.bool_)):
+                raise TypeError
             v = float(values[name])
         except (TypeError, ValueError):
             problems.append(f"{name} must be a number {rule}, got {values[name]!r}")

@@ -326,6 +326,11 @@ class _Plan:
             raise ValueError(
                 f"save_interval must be a finite number of seconds > 0, got {save_interval!r}"
             )
+        if save_interval > t_end * (1 + 1e-9):
+            raise ValueError(
+                f"save_interval = {save_interval:g} s is longer than the run (t_end = "
+                f"{t_end:g} s): use save_interval <= t_end"
+            )
         intervals = max(1, math.ceil(t_end / save_interval - 1e-9))
         return cls(True, intervals, save_interval=float(save_interval))
 
@@ -361,10 +366,23 @@ def _fixed_by(scene, dt, save_every) -> str | None:
     return None
 
 
+MAX_STEPS = 10**9  # a fixed-step run of more steps is refused (it would not end)
+
+
 def _intervals(t_end: float, params, save_every: int | None) -> tuple[int, int]:
     """(steps per frame, steps of the run): about 50 frames by default, and t_end rounded up
     to a whole number of frames."""
     n_total = max(1, math.ceil(t_end / float(params.dt) - 1e-9))
+    if n_total > MAX_STEPS:
+        raise ValueError(
+            f"dt = {float(params.dt):.4g} s makes {n_total:.3g} steps to t_end = {t_end:g} s, "
+            f"more than MAX_STEPS = {MAX_STEPS:.0e}: use a larger dt or a shorter t_end"
+        )
+    if save_every is not None and save_every > n_total:
+        raise ValueError(
+            f"save_every = {save_every} steps is longer than the run ({n_total} steps of dt = "
+            f"{float(params.dt):.4g} s to t_end = {t_end:g} s): use save_every <= {n_total}"
+        )
     save_every = save_every or max(1, n_total // 50)
     return save_every, math.ceil(n_total / save_every) * save_every
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,11 +59,54 @@ def require(condition: bool, message: str) -> None:
         raise ValueError(message)
 
 
+MAX_PARTICLES = 20_000_000  # a lattice larger than this is refused before it is made
+
+
+def checked_numbers(builder: Callable) -> Callable:
+    """A scene builder that refuses, by name and before anything is built, a value of one of
+    its `float` parameters that is not a finite real number (a string, a bool, NaN, inf;
+    None only where the default is None): the builders' own range checks then compare
+    numbers."""
+    signature = inspect.signature(builder)
+    numbers = {
+        name: p.default is None
+        for name, p in signature.parameters.items()
+        if p.annotation in ("float", "float | None")
+    }
+
+    @functools.wraps(builder)
+    def build(*args, **kwargs):
+        given = signature.bind(*args, **kwargs).arguments
+        for name, optional in numbers.items():
+            value = given.get(name)
+            if name not in given or (value is None and optional):
+                continue
+            if not is_real(value):
+                raise TypeError(f"{name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        return builder(*args, **kwargs)
+
+    return build
+
+
+def is_real(value) -> bool:
+    """An int or float (NumPy's too), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
 def cells_across(length: float, l0: float, what: str) -> int:
     """Number of lattice spacings in `length`, which must be a positive multiple of l0 (1e-6)."""
     require(length > 0, f"{what} must be > 0, got {length}")
     n = round(length / l0)
     require(n >= 1, f"{what} = {length} m is smaller than one particle spacing l0 = {l0} m")
+    require(
+        n <= MAX_PARTICLES,
+        f"{what} = {length} m is {n:.3g} particle spacings l0 = {l0} m: more particles than "
+        f"MAX_PARTICLES = {MAX_PARTICLES:.3g}; choose a larger l0",
+    )
     require(
         abs(n * l0 - length) <= 1e-6 * max(length, l0),
         f"{what} = {length} m is not a whole number of particle spacings l0 = {l0} m "
@@ -77,8 +122,18 @@ def dummy_layers(re_density: float, re_laplacian: float) -> int:
     return max(1, rows(re_density), rows(re_laplacian - 1.0))
 
 
+def lattice_size(nx: int, ny: int, l0: float) -> None:
+    """Refuse a lattice of more than MAX_PARTICLES before it is made."""
+    require(
+        nx * ny <= MAX_PARTICLES,
+        f"l0 = {l0} m makes a lattice of {nx} x {ny} = {nx * ny:.3g} particles, more than "
+        f"MAX_PARTICLES = {MAX_PARTICLES:.3g}; choose a larger l0",
+    )
+
+
 def fluid_block(x0: float, y0: float, nx: int, ny: int, l0: float) -> np.ndarray:
     """Cell-centred square lattice filling [x0, x0 + nx l0] x [y0, y0 + ny l0]."""
+    lattice_size(nx, ny, l0)
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     return np.stack([x0 + (i.ravel() + 0.5) * l0, y0 + (j.ravel() + 0.5) * l0], axis=1)
 
@@ -94,6 +149,7 @@ def open_tank(
     deeper in the solid (dummy particles); deeper solid is left out. The physical wall lies
     half a spacing in front of the wall particles (x = 0, x = nx l0, y = 0 for the tank).
     """
+    lattice_size(nx + 2 * layers, ny + layers, l0)
     i, j = np.meshgrid(np.arange(-layers, nx + layers), np.arange(-layers, ny), indexing="ij")
     solid = (i < 0) | (i >= nx) | (j < 0)
     for i0, i1, j0, j1 in blocks:

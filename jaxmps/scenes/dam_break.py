@@ -8,6 +8,7 @@ from jaxmps.scenes._build import (
     Entry,
     Scene,
     cells_across,
+    checked_numbers,
     fluid_block,
     require,
     tank_scene,
@@ -16,6 +17,7 @@ from jaxmps.scenes._build import (
 A_KOSHIZUKA_OKA = 0.146  # m, column width used by Koshizuka & Oka (1996)
 
 
+@checked_numbers
 def dam_break(
     width: float = A_KOSHIZUKA_OKA,
     height: float = 2 * A_KOSHIZUKA_OKA,
@@ -87,6 +89,7 @@ def dam_break(
     )
 
 
+@checked_numbers
 def dam_break_obstacle(
     width: float = A_KOSHIZUKA_OKA,
     height: float = 2 * A_KOSHIZUKA_OKA,
@@ -132,6 +135,7 @@ def dam_break_obstacle(
     )
 
 
+@checked_numbers
 def dam_break_lobovsky(l0: float = 0.01, *, method: str | dict = "sun", **options) -> Scene:
     """Lobovsky et al. (2014) dam break, H = 0.3 m: tank 1.61 m long (walls 0.6 m high),
     column 0.6 x 0.3 m. Probes: pressure on the downstream wall at y = 3, 15, 30, 80 mm
@@ -147,6 +151,7 @@ def dam_break_lobovsky(l0: float = 0.01, *, method: str | dict = "sun", **option
     return scene
 
 
+@checked_numbers
 def dam_break_zhou(l0: float = 0.02, *, method: str | dict = "sun", **options) -> Scene:
     """Zhou, De Kat & Buchner (1999) dam break: tank 3.22 m long (walls 1.2 m high), column
     1.2 x 0.6 m. Probes: pressure P2 on the far wall at y = 0.16 m (radius 0.045 m, the

@@ -8,12 +8,14 @@ from jaxmps.scenes._build import (
     Entry,
     Scene,
     cells_across,
+    checked_numbers,
     fluid_block,
     require,
     tank_scene,
 )
 
 
+@checked_numbers
 def hydrostatic(
     width: float = 0.4,
     depth: float = 0.2,

@@ -10,6 +10,7 @@ from jaxmps.scenes._build import (
     Entry,
     Scene,
     cells_across,
+    checked_numbers,
     fluid_block,
     require,
     tank_scene,
@@ -22,6 +23,7 @@ def natural_frequency(length: float, depth: float, mode: int = 1, g: float = 9.8
     return math.sqrt(g * k * math.tanh(k * depth))
 
 
+@checked_numbers
 def sloshing(
     length: float = 1.0,
     depth: float = 0.5,
