@@ -1,5 +1,5 @@
-"""`python -m jaxmps`: the `jaxmps` command."""
+"""`python -m jaxmps`: the `jaxmps` command, with its exit status."""
 
 from jaxmps.app.cli import main
 
-main()
+raise SystemExit(main())

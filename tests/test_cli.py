@@ -85,3 +85,16 @@ def test_cli_second_process_loads_compiled_programs_from_the_cache(tmp_path):
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["compile_cache"] is None
     assert not any((tmp_path / "jax-cache").glob("*"))
+
+
+def test_python_m_jaxmps_exits_with_the_commands_status():
+    import subprocess
+    import sys
+
+    bad = subprocess.run(
+        [sys.executable, "-m", "jaxmps", "run", "hydrostatic", "--set", "rho=0"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 1 or bad.returncode == 2, bad.returncode
+    assert "rho" in bad.stderr and "Traceback" not in bad.stderr

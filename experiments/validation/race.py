@@ -54,7 +54,7 @@ def one_round(k: int, root: str) -> dict:
         traceback="Traceback" in err1 + err2,
         ok=first.returncode == 0
         and info["status"] == "complete"
-        and abs(float(result.times[-1]) - 1.0) < 1e-6
+        and float(result.times[-1]) >= 1.0 - 1e-9  # t_end, rounded up to whole frames
         and second.returncode == 1
         and "Traceback" not in err1 + err2,
     )
