@@ -98,3 +98,11 @@ def test_python_m_jaxmps_exits_with_the_commands_status():
     )
     assert bad.returncode == 1 or bad.returncode == 2, bad.returncode
     assert "rho" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("where", ["afile", "afile/sub"])
+def test_an_output_path_that_is_or_lies_under_a_file_is_refused(tmp_path, capsys, where):
+    (tmp_path / "afile").write_text("keep me")
+    code = cli.main(["run", "hydrostatic", "--l0", "0.05", "--out", str(tmp_path / where)])
+    assert code == 1 and "output directory" in capsys.readouterr().err
+    assert (tmp_path / "afile").read_text() == "keep me"

@@ -199,7 +199,11 @@ def _execute(args, scene, case, out: str, outputs: dict, *, resume: bool) -> int
     from jaxmps.driver.simulate import SimulationError, simulate
     from jaxmps.post import plotting
 
-    os.makedirs(out, exist_ok=True)
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:  # a file where the folder should be, or under one
+        print(f"error: cannot use {out!r} as the output directory: {exc.strerror}", file=sys.stderr)
+        return 1
     c = scene.config
     t_end = case.t_end
     _say(
