@@ -2,7 +2,8 @@
 
     python -m experiments.validation.bad_inputs
 
-Each case runs `jaxmps ...` or a Python snippet in a scratch folder that may hold a finished
+Each case runs `jaxmps ...` or a Python snippet (which catches ValueError and TypeError, as
+a caller of the API would) in a scratch folder that may hold a finished
 run, and is classified: a clear message (exit code 1 or 2, stderr names what to change, no
 traceback), a traceback, or data loss (a result.h5 that existed changed). Writes
 experiments/validation/results/bad_inputs.{md,csv}.
@@ -21,8 +22,17 @@ from experiments.validation import write_table
 
 TANK = ["hydrostatic", "--l0", "0.05", "--t-end", "0.02", "--quiet"]
 PY = [sys.executable, "-c"]
+# a Python caller catches what the API raises: ValueError and TypeError are its messages
+CAUGHT = (
+    "import sys\ntry:\n    {}\nexcept (ValueError, TypeError) as e:\n"
+    "    print(type(e).__name__ + ': ' + str(e), file=sys.stderr)\n    sys.exit(1)\n"
+)
 JAXMPS = [sys.executable, "-m", "jaxmps"]
 SNIPPET = "import jaxmps; from jaxmps import scenes; s = scenes.hydrostatic(l0=0.05); "
+PROBED = (
+    "import jaxmps; from jaxmps import PressureProbe, scenes; "
+    "s = scenes.hydrostatic(l0=0.05, probes=[PressureProbe('p', 0.1, 0.05)]); "
+)
 
 
 def cases(done: str) -> list[tuple[str, list[str], str]]:
@@ -78,7 +88,7 @@ def cases(done: str) -> list[tuple[str, list[str], str]]:
         ("rollout -1 steps", [*PY, SNIPPET + "jaxmps.rollout(s, -1)"], "n_steps"),
         (
             "calibrate an empty record",
-            [*PY, SNIPPET + "jaxmps.calibrate(s, {'p': ([], [])}, {'gamma': (0, 1)})"],
+            [*PY, PROBED + "jaxmps.calibrate(s, {'p': ([], [])}, {'gamma': (0, 1)})"],
             "record",
         ),
         (
@@ -103,7 +113,7 @@ FILES = {
     "probe = 'p'\n",
     "slash.toml": "[scene]\nname = 'hydrostatic'\n[[probes]]\ntype = 'pressure'\nname = 'a/b'\n"
     "x = 0.1\ny = 0.05\n",
-    "calib.toml": "[scene]\nname = 'hydrostatic'\nl0 = 0.05\n[[probes]]\ntype = 'pressure'\n"
+    "calib.toml": "l0 = 0.05\n[scene]\nname = 'hydrostatic'\n[[probes]]\ntype = 'pressure'\n"
     "name = 'p'\nx = 0.1\ny = 0.05\n[[experiment]]\nfile = 'rec.csv'\nprobe = 'p'\n",
     "rec.csv": "0,1\n0.01,2\n",
     "empty.h5": "",
@@ -125,6 +135,8 @@ def main() -> None:
         rows = []
         for name, command, words in cases("done"):
             before = _digest("done/result.h5")
+            if command[:2] == PY:
+                command = [*PY, CAUGHT.format(command[2])]
             p = subprocess.run(command, capture_output=True, text=True, timeout=600)
             lost = _digest("done/result.h5") != before
             traceback = "Traceback" in p.stderr
