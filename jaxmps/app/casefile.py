@@ -50,7 +50,7 @@ import numpy as np
 import tomli_w
 
 from jaxmps import scenes
-from jaxmps.core.config import FLAT_KEYS
+from jaxmps.core.config import FLAT_KEYS, is_real
 from jaxmps.core.config import default as config_default
 from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
@@ -121,12 +121,8 @@ def _check_keys(where: str, table: dict, allowed, hint: dict | None = None) -> N
             raise CaseError(f"unknown key {key!r} in {where}{extra}; allowed: {_choices(allowed)}")
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
-
-
 def _check_number(where: str, key: str, v, positive: bool = False) -> float:
-    if not _is_number(v) or not math.isfinite(v):
+    if not is_real(v) or not math.isfinite(v):
         raise CaseError(f"{where} {key} must be a number, got {v!r}")
     if positive and not v > 0:
         raise CaseError(f"{where} {key} must be > 0, got {v!r}")
@@ -323,7 +319,7 @@ def _parse_motion(value) -> dict | None:
         raise CaseError("[motion] needs exactly one of omega [rad/s] or period [s]")
     for key, v in body.items():
         if key == "pivot":
-            if not (isinstance(v, list) and len(v) == 2 and all(_is_number(c) for c in v)):
+            if not (isinstance(v, list) and len(v) == 2 and all(is_real(c) for c in v)):
                 raise CaseError(f"[motion] pivot must be [x, y] in metres, got {v!r}")
         else:
             _check_number("[motion]", key, v, positive=key in ("omega", "period"))

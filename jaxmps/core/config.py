@@ -64,14 +64,15 @@ def _refuse(problems: list[str]) -> None:
 
 
 _KINDS = {
-    "float": (lambda v: _real(v), "a number"),
+    "float": (lambda v: is_real(v), "a number"),
     "int": (lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool), "an int"),
     "bool": (lambda v: isinstance(v, (bool, np.bool_)), "true or false"),
     "str": (lambda v: isinstance(v, str), "a string"),
 }
 
 
-def _real(v) -> bool:
+def is_real(v) -> bool:
+    """An int or float (NumPy's too), not a bool: a number a user may give for a setting."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 

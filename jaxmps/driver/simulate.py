@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps.core.config import default
+from jaxmps.core.config import default, is_real
 from jaxmps.core.flags import ADVICE, CAPACITY, FATAL, Flag, describe
 from jaxmps.core.step import first_carry
 from jaxmps.core.timestep import check_time_step
@@ -320,9 +320,7 @@ class _Plan:
         if save_interval is None:  # ~50 frames, a whole number of the scene's steps
             dt_ref = float(params.dt_ref)
             save_interval = max(1, round(t_end / 50 / dt_ref)) * dt_ref
-        elif (
-            not _is_number(save_interval) or not math.isfinite(save_interval) or save_interval <= 0
-        ):
+        elif not is_real(save_interval) or not math.isfinite(save_interval) or save_interval <= 0:
             raise ValueError(
                 f"save_interval must be a finite number of seconds > 0, got {save_interval!r}"
             )
@@ -491,7 +489,7 @@ def _summary(scene, config, params, record, diagnostics, chunks) -> dict:
 def steps_in(interval, dt: float) -> int:
     """The whole number of steps of dt in `interval` seconds; an interval that is not one
     (to 1e-6 of a step) or shorter than a step is refused, naming the nearest valid ones."""
-    if not _is_number(interval) or not math.isfinite(interval) or not interval > 0:
+    if not is_real(interval) or not math.isfinite(interval) or not interval > 0:
         raise ValueError(f"save_interval must be a finite number of seconds > 0, got {interval!r}")
     n = interval / dt
     k = round(n)
@@ -504,10 +502,6 @@ def steps_in(interval, dt: float) -> int:
     return k
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
-
 def _check_run_arguments(t_end, dt, save_every, out) -> None:
     """Refuse what `simulate` cannot run before anything is opened or written: t_end and
     dt finite numbers of seconds > 0, save_every a whole number of steps >= 1, out a
@@ -515,7 +509,7 @@ def _check_run_arguments(t_end, dt, save_every, out) -> None:
     for name, value in (("t_end", t_end), ("dt", dt)):
         if value is None and name == "dt":
             continue
-        if not _is_number(value) or not math.isfinite(value) or not value > 0:
+        if not is_real(value) or not math.isfinite(value) or not value > 0:
             raise ValueError(f"{name} must be a finite number of seconds > 0, got {value!r}")
     if save_every is not None:
         if isinstance(save_every, (float, np.floating)) and not float(save_every).is_integer():
@@ -523,7 +517,7 @@ def _check_run_arguments(t_end, dt, save_every, out) -> None:
                 f"save_every is the number of steps between frames (an int >= 1), got "
                 f"{save_every!r}; for frames every T seconds pass save_every=round(T / dt)"
             )
-        if not _is_number(save_every) or not float(save_every).is_integer():
+        if not is_real(save_every) or not float(save_every).is_integer():
             raise TypeError(f"save_every must be an int >= 1 (steps), got {save_every!r}")
         if save_every < 1:
             raise ValueError(f"save_every must be >= 1 (steps between frames), got {save_every}")

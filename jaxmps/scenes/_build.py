@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps.core import boundary, precision, probes
-from jaxmps.core.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray
+from jaxmps.core.config import CAPACITIES, DUMMY, FLUID, WALL, Config, StaticArray, is_real
 from jaxmps.core.state import Params, State, make_params
 from jaxmps.core.timestep import default_dt
 from jaxmps.driver import capacities
@@ -88,13 +88,6 @@ def checked_numbers(builder: Callable) -> Callable:
         return builder(*args, **kwargs)
 
     return build
-
-
-def is_real(value) -> bool:
-    """An int or float (NumPy's too), not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
 
 
 def cells_across(length: float, l0: float, what: str) -> int:
