@@ -18,6 +18,7 @@ from jaxmps.core.state import Params, State
 from jaxmps.core.step import Diagnostics, step
 from jaxmps.driver import compile_cache
 from jaxmps.driver.capacities import fit as fit_capacities
+from jaxmps.driver.ensemble import EnsembleResult, ensemble
 from jaxmps.driver.io import Result, load
 from jaxmps.driver.rollout import rollout
 from jaxmps.driver.simulate import SimulationError, simulate
@@ -34,6 +35,8 @@ __all__ = [
     "rollout",
     "fit_capacities",
     "simulate",
+    "ensemble",
+    "EnsembleResult",
     "Result",
     "load",
     "Sway",

@@ -21,7 +21,6 @@ the shifting limiter's switch and the minimum in the pressure gradient.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
@@ -33,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxmps.core.state import Params
+from jaxmps.core.state import Params, get_path, with_path
 from jaxmps.driver.rollout import rollout
 
 
@@ -49,20 +48,6 @@ class CalibrationResult:
     values: dict  # fitted name -> value (of that iteration)
     history: list[dict] = field(default_factory=list)
     time_offset: float = 0.0
-
-
-def _get(params: Params, path: str):
-    obj = params
-    for part in path.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def _set(params, path: str, value):
-    head, _, rest = path.partition(".")
-    child = getattr(params, head)
-    new = value if not rest else _set(child, rest, value)
-    return dataclasses.replace(params, **{head: new})
 
 
 def moving_average(x: jnp.ndarray, width: int) -> jnp.ndarray:
@@ -87,8 +72,8 @@ def set_values(params0: Params, values: dict) -> Params:
     params = params0
     for k, val in values.items():
         if k != "time_offset":
-            dtype = jnp.asarray(_get(params0, k)).dtype
-            params = _set(params, k, jnp.asarray(val, dtype=dtype))
+            dtype = jnp.asarray(get_path(params0, k)).dtype
+            params = with_path(params, k, jnp.asarray(val, dtype=dtype))
     return params
 
 
@@ -127,7 +112,7 @@ def check_fit(fit: dict, params0: Params) -> None:
     for key, bounds in fit.items():
         if key != "time_offset":
             try:
-                _get(params0, key)
+                get_path(params0, key)
             except AttributeError:
                 raise ValueError(
                     f"unknown parameter {key!r} to fit: use time_offset or a Params path such "
@@ -183,7 +168,7 @@ def calibrate(
             raise ValueError(f"bounds of {k!r} must have hi > lo, got {(lo, hi)}")
 
     def start(k):
-        return 0.5 * sum(bounds[k]) if k == "time_offset" else float(_get(params0, k))
+        return 0.5 * sum(bounds[k]) if k == "time_offset" else float(get_path(params0, k))
 
     z0 = {k: jnp.asarray(_to_unit(start(k), *bounds[k])) for k in bounds}
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxmps.core import batching
+
 
 def materialised(*arrays: jnp.ndarray) -> tuple[jnp.ndarray, ...]:
     """The arrays unchanged, each computed once into memory.
@@ -43,6 +45,35 @@ IN_BOUNDS = jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS
 
 
 def take(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
+    """`gather(f, index)`; under `batching.members()`, batched over members as one gather
+    into the members' rows laid end to end (`_take_members`)."""
+    if batching.sharing():
+        return _take_members(f, index)
+    return gather(f, index)
+
+
+@jax.custom_batching.custom_vmap
+def _take_members(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
+    return gather(f, index)
+
+
+@_take_members.def_vmap
+def _take_members_rule(axis_size, in_batched, f, index):
+    """M members' gathers as one: f (M, N, ...) read as (M N, ...) and member m's ids
+    offset by m N. XLA:CPU lowers a gather with a batch dimension to a loop that costs
+    several times the plain gather (docs/decisions.md)."""
+    f_batched, index_batched = in_batched
+    if not f_batched:
+        return gather(f, index), True
+    if not index_batched:
+        index = jnp.broadcast_to(index, (axis_size, *index.shape))
+    n = f.shape[1]
+    offset = (jnp.arange(axis_size, dtype=index.dtype) * n).reshape((-1,) + (1,) * (index.ndim - 1))
+    flat = f.reshape(axis_size * n, *f.shape[2:])
+    return gather(flat, index + offset), True
+
+
+def gather(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
     """f[index] along the first axis of f, for indices that lie in [0, len(f)): one plain
     XLA gather. NumPy indexing adds a wrap of negative indices (a compare, add and select
     per element) and mode="clip" an explicit clamp, both redundant here (every table is

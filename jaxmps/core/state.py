@@ -87,6 +87,23 @@ class Params:
         return out
 
 
+def get_path(params, path: str):
+    """The leaf of `params` at a dotted path ("gamma", "motion.omega"); AttributeError if
+    there is none."""
+    obj = params
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def with_path(params, path: str, value):
+    """`params` with the leaf at the dotted `path` replaced by `value`."""
+    head, _, rest = path.partition(".")
+    child = getattr(params, head)
+    new = value if not rest else with_path(child, rest, value)
+    return dataclasses.replace(params, **{head: new})
+
+
 def check_physical(values: dict) -> None:
     """Refuse physically meaningless parameters before anything is built: rho > 0,
     nu >= 0, gamma >= 0, shift_coefficient >= 0, dt and dt_ref > 0, all finite, and a finite

@@ -30,7 +30,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxmps.core import boundary, neighbors, operators, pressure, probes, shifting, timestep
+from jaxmps.core import (
+    batching,
+    boundary,
+    neighbors,
+    operators,
+    pressure,
+    probes,
+    shifting,
+    timestep,
+)
 from jaxmps.core.config import Config
 from jaxmps.core.flags import Flag
 from jaxmps.core.neighbors import NeighborTable
@@ -116,8 +125,12 @@ def _preconditioner(
     fresh = (solver.age >= config.ppe.mg_reuse) | jnp.any(
         system.dirichlet != solver.built.system.dirichlet
     )
-    built = jax.lax.cond(
-        fresh, lambda: pressure.build_preconditioner(config, system), lambda: solver.built
+    built = batching.cond(
+        fresh,
+        lambda s, _: pressure.build_preconditioner(config, s),
+        lambda _, kept: kept,
+        system,
+        solver.built,
     )
     age = jnp.where(fresh, 1, solver.age + 1).astype(jnp.int32)
     return built, solver._replace(built=built, age=age)
@@ -177,7 +190,7 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Sea
     """The table of s if it is still exact at x, else a new search at (ahead of) x with
     velocities u (stats accumulate)."""
 
-    def again():
+    def again(s, x, u):
         new = _search(config, x, u)
         return new._replace(
             flags=new.flags | s.flags,
@@ -187,9 +200,8 @@ def _refresh(config: Config, s: _Search, x: jnp.ndarray, u: jnp.ndarray) -> _Sea
             rebuilt=s.rebuilt + 1,
         )
 
-    return jax.lax.cond(
-        _max_shift(config, x, s.origin) > 0.5 * config.search.skin, again, lambda: s
-    )
+    moved = _max_shift(config, x, s.origin) > 0.5 * config.search.skin
+    return batching.cond(moved, again, lambda s, x, u: s, s, x, u)
 
 
 def _push_pairs(

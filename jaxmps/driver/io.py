@@ -335,6 +335,147 @@ class Writer:
             write_xdmf(self.path)
 
 
+class EnsembleWriter:
+    """Appends the frames, diagnostics and probes of an ensemble (`driver.ensemble`) to
+    `ensemble.h5`, flushed after each write. Layout (M members, F frames, S steps):
+
+        /particles/kind            (N,) int8
+        /frames/time, step         (F,)            shared by the members
+        /frames/position           (M, F, N, 2)    m; NaN after a member failed
+        /frames/velocity           (M, F, N, 2)    m/s
+        /frames/pressure           (M, F, N)       Pa
+        /diagnostics/<name>        (M, S)          as in result.h5, one row per member
+        /probes/<name>/time        (S,)            s
+        /probes/<name>/value       (M, S)          Pa or m
+        root attributes: kind = "ensemble", scene, config, meta (JSON), params (JSON list, one
+                         per member), values (JSON {path: [value per member]}), members,
+                         status (JSON list, per member), frames, save_every, t_end, summary
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        scene,
+        params: list[dict],
+        values: dict,
+        *,
+        save_every: int,
+        t_end: float,
+        overwrite: bool = False,
+    ) -> None:
+        self.path = os.fspath(path)
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        if os.path.exists(self.path):
+            _claim_existing(self.path, overwrite)
+        self.file = f = h5py.File(self.path, "w" if overwrite else "w-")
+        m, n, dtype = len(params), scene.config.n_total, scene.config.dtype
+        f.attrs.update(
+            kind="ensemble",
+            scene=scene.name,
+            config=json.dumps(scene.config.to_dict()),
+            meta=json.dumps(scene.meta),
+            params=json.dumps(params),
+            values=json.dumps({k: np.asarray(v).tolist() for k, v in values.items()}),
+            members=m,
+            status=json.dumps(["running"] * m),
+            frames=0,
+            save_every=int(save_every),
+            t_end=float(t_end),
+            jaxmps_version=version("jaxmps"),
+        )
+        _dataset(f, "particles/kind", data=scene.kinds)
+        _dataset(f, "frames/time", shape=(0,), maxshape=(None,), dtype=dtype)
+        _dataset(f, "frames/step", shape=(0,), maxshape=(None,), dtype=np.int64)
+        for name, tail in (("position", (n, 2)), ("velocity", (n, 2)), ("pressure", (n,))):
+            _dataset(
+                f,
+                f"frames/{name}",
+                shape=(m, 0, *tail),
+                maxshape=(m, None, *tail),
+                dtype=dtype,
+                chunks=(1, 1, *tail),
+            )
+        f.create_group("diagnostics")
+        f.flush()
+
+    def frame(self, time: float, step: int, **fields) -> None:
+        """Append one frame of every member (fields (M, ...) by name)."""
+        f = self.file
+        k = int(f.attrs["frames"])
+        for name, value in (("time", time), ("step", step)):
+            f[f"frames/{name}"].resize(k + 1, axis=0)
+            f[f"frames/{name}"][k] = value
+        for name, value in fields.items():
+            ds = f[f"frames/{name}"]
+            ds.resize(k + 1, axis=1)
+            ds[:, k] = value
+        f.attrs["frames"] = k + 1
+        f.flush()
+
+    def _append(self, path: str, values: np.ndarray) -> None:
+        if path not in self.file:
+            shape = (*values.shape[:-1], 0)
+            maxshape = (*values.shape[:-1], None)
+            _dataset(self.file, path, shape=shape, maxshape=maxshape, dtype=values.dtype)
+        ds = self.file[path]
+        k = ds.shape[-1]
+        ds.resize(k + values.shape[-1], axis=values.ndim - 1)
+        ds[..., k:] = values
+
+    def diagnostics(self, diag: dict[str, np.ndarray]) -> None:
+        """Append (M, S) diagnostics."""
+        for name, values in diag.items():
+            self._append(f"diagnostics/{name}", np.asarray(values))
+        self.file.flush()
+
+    def probes(self, names: list[str], time: np.ndarray, values: np.ndarray) -> None:
+        """Append probe values (M, S, P) and their times (S,)."""
+        for k, name in enumerate(names):
+            self._append(f"probes/{name}/time", np.asarray(time))
+            self._append(f"probes/{name}/value", np.asarray(values[:, :, k]))
+        self.file.flush()
+
+    def close(self, status: str, statuses: list[str], summary: dict) -> None:
+        if self.file:
+            self.file.attrs["status"] = json.dumps(statuses)
+            self.file.attrs["run_status"] = status
+            self.file.attrs["summary"] = json.dumps(summary)
+            self.file.close()
+            self.file = None
+
+
+def load_ensemble(path: str | os.PathLike) -> dict:
+    """An `ensemble.h5` as a dict: the EnsembleResult fields (times, steps, positions,
+    velocities, pressures, kinds, diagnostics, probes, status, values, params, summary)."""
+    path = os.fspath(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("kind") != "ensemble":
+                raise ResultFileError(f"{path} is not a jaxmps ensemble file (no kind = ensemble)")
+            fr = f["frames"]
+            return dict(
+                scene=str(f.attrs["scene"]),
+                times=fr["time"][...],
+                steps=fr["step"][...],
+                positions=fr["position"][...],
+                velocities=fr["velocity"][...],
+                pressures=fr["pressure"][...],
+                kinds=f["particles/kind"][...],
+                diagnostics={k: ds[...] for k, ds in f["diagnostics"].items()},
+                probes={
+                    k: {"time": g["time"][...], "value": g["value"][...]}
+                    for k, g in f.get("probes", {}).items()
+                },
+                status=json.loads(f.attrs["status"]),
+                values={k: np.asarray(v) for k, v in json.loads(f.attrs["values"]).items()},
+                params=json.loads(f.attrs["params"]),
+                summary=json.loads(f.attrs.get("summary", "{}")),
+                path=path,
+            )
+    except OSError as exc:
+        raise _corrupted(path, exc) from None
+
+
 def _output_attrs(attrs) -> dict:
     """save_every (steps between frames of a fixed-step run) and save_interval (seconds
     between frames of an adaptive one), each None where the file has none."""

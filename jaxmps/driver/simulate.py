@@ -315,7 +315,7 @@ class _Plan:
         if not adaptive:
             if save_interval is not None:
                 save_every = steps_in(save_interval, float(params.dt))
-            save_every, n_total = _intervals(t_end, params, save_every)
+            save_every, n_total = frame_steps(t_end, params, save_every)
             return cls(False, n_total // save_every, save_every=save_every)
         if save_interval is None:  # ~50 frames, a whole number of the scene's steps
             dt_ref = float(params.dt_ref)
@@ -367,7 +367,7 @@ def _fixed_by(scene, dt, save_every) -> str | None:
 MAX_STEPS = 10**9  # a fixed-step run of more steps is refused (it would not end)
 
 
-def _intervals(t_end: float, params, save_every: int | None) -> tuple[int, int]:
+def frame_steps(t_end: float, params, save_every: int | None) -> tuple[int, int]:
     """(steps per frame, steps of the run): about 50 frames by default, and t_end rounded up
     to a whole number of frames."""
     n_total = max(1, math.ceil(t_end / float(params.dt) - 1e-9))
