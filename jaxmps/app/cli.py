@@ -4,6 +4,8 @@ jaxmps run SCENE|CASE.toml [options]   run, write result.h5 (+ .xmf), figures, s
 jaxmps run --resume DIR                continue an interrupted run
 jaxmps animate RESULT.h5               MP4 (ffmpeg) or GIF
 jaxmps plot RESULT.h5                  probe histories and summary figures
+jaxmps calibrate CASE.toml --fit ...   fit parameters to a case's measured records
+jaxmps sweep CASE.toml --vary KEY=SPEC one ensemble over motion or parameter values
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 import jax
 
 from jaxmps import scenes
-from jaxmps.app import casefile
+from jaxmps.app import casefile, sweep
 from jaxmps.app.casefile import CONFIG_KEYS, CaseError
 from jaxmps.core.presets import PARAM_KEYS, PRESETS
 
@@ -424,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line: run, animate, plot, calibrate."""
+    """The command line: run, animate, plot, calibrate, sweep."""
     parser = argparse.ArgumentParser(prog="jaxmps", description="2D MPS free-surface flow on JAX")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser(
@@ -518,6 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
     _add_cache_options(c)
     c.set_defaults(func=calibrate_command)
+    _add_cache_options(sweep.add_parser(sub))
     return parser
 
 
