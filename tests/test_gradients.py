@@ -93,6 +93,31 @@ def test_twin_calibration_recovers_the_amplitude():
     assert r.history[-1]["iteration"] == 10 and min(h["loss"] for h in r.history) < 1e-3
 
 
+def test_multi_start_calibration_runs_its_starts_as_one_ensemble():
+    s = _scene("classic")
+    _, d = jaxmps.rollout(s, 60)
+    t = np.asarray(d.time)
+    target = {"p": (t[5::3], np.asarray(d.probes[5::3, 0]))}
+    fit = {"motion.amplitude": (0.0, 0.03)}
+    r = jaxmps.calibrate(
+        s, target, fit, steps=8, optimizer=optax.adam(0.3), progress=False, starts=3
+    )
+    first = r.history[0]
+    assert len(first["losses"]) == 3
+    np.testing.assert_allclose(first["start_values"]["motion.amplitude"], [0.005, 0.015, 0.025])
+    assert r.values["motion.amplitude"] == pytest.approx(0.01, rel=0.05)
+    # a start's loss is that of a single-start fit from the same value
+    p1 = s.params.replace(
+        motion=s.params.motion.__class__(
+            **{**s.params.motion.__dict__, "amplitude": jnp.asarray(0.025)}
+        )
+    )
+    alone = jaxmps.calibrate(s, target, fit, params0=p1, steps=0, progress=False)
+    assert first["losses"][2] == pytest.approx(alone.history[0]["loss"], rel=1e-9)
+    with pytest.raises(ValueError, match="starts must be an int"):
+        jaxmps.calibrate(s, target, fit, starts=0)
+
+
 def test_calibration_refuses_unknown_probe_and_bad_bounds():
     s = _scene()
     with pytest.raises(ValueError, match="not a probe"):

@@ -77,6 +77,51 @@ def set_values(params0: Params, values: dict) -> Params:
     return params
 
 
+def spread_starts(k: int, i: int, lo: float, hi: float) -> np.ndarray:
+    """The unit-logits of k starts of parameter i inside (lo, hi): fractions
+    ((s + 1/2)/k + 0.618 i) mod 1, s = 0 .. k-1 (a rank-1 lattice over the parameters)."""
+    fractions = ((np.arange(k) + 0.5) / k + 0.6180339887 * i) % 1.0
+    return np.array([_to_unit(lo + (hi - lo) * f, lo, hi) for f in fractions])
+
+
+def _unhealthy(loss, grad, flags, starts: int) -> np.ndarray:
+    """Per start: error flags in its rollout (other than CG_NOT_CONVERGED, 32) or a
+    non-finite loss or gradient."""
+    flags = np.asarray(flags).reshape(starts, -1) if starts > 1 else np.asarray(flags)[None]
+    errors = np.bitwise_or.reduce(flags, axis=1) & ~32 != 0
+    finite = np.isfinite(np.asarray(loss)).reshape(-1)
+    for g in jax.tree_util.tree_leaves(grad):
+        finite &= np.isfinite(np.asarray(g)).reshape(starts, -1).all(axis=1)
+    return errors | ~finite
+
+
+def _entry(it: int, loss, grad, values: dict, seconds: float, starts: int) -> dict:
+    """A history entry: the loss, gradient norm and values of the (best) start; with several
+    starts also every start's loss and values."""
+    squares = sum(g**2 for g in jax.tree_util.tree_leaves(grad))
+    if starts == 1:
+        best, extra = None, {}
+        gnorm = float(jnp.sqrt(jnp.sum(squares)))
+    else:
+        losses = np.asarray(loss)
+        best = int(np.nanargmin(np.where(np.isfinite(losses), losses, np.inf)))
+        gnorm = float(jnp.sqrt(squares[best]))
+        extra = dict(
+            start=best,
+            losses=losses.tolist(),
+            start_values={k: np.asarray(v).tolist() for k, v in values.items()},
+        )
+    pick = (lambda v: float(v)) if best is None else (lambda v: float(v[best]))  # noqa: E731
+    return dict(
+        iteration=it,
+        loss=pick(loss),
+        grad_norm=gnorm,
+        seconds=seconds,
+        **{k: pick(v) for k, v in values.items()},
+        **extra,
+    )
+
+
 def _to_unit(value, lo, hi):
     u = np.clip((value - lo) / (hi - lo), 1e-6, 1 - 1e-6)
     return float(np.log(u / (1 - u)))
@@ -140,13 +185,21 @@ def calibrate(
     smooth: float | None = None,
     progress=True,
     out: str | None = None,
+    starts: int = 1,
 ) -> CalibrationResult:
     """Fit the parameters named in `fit` ({path: (lo, hi)}) so that the scene's probes match
     `target` ({probe name: (times [s], values)}). n_steps defaults to covering the last target
     time (plus the largest allowed offset). smooth (s): average the simulated histories over a
     window of that length before resampling (for records of lower bandwidth than the
     particle pressure, whose step-to-step noise would otherwise dominate the loss). Returns
-    the fitted Params, values and history (also written to `out` as JSON when given)."""
+    the fitted Params, values and history (also written to `out` as JSON when given).
+
+    starts=K > 1: a multi-start fit whose K starts run as one ensemble (the rollout and its
+    gradient vmapped over them, one compiled program): start k puts parameter i at the
+    fraction ((k + 1/2)/K + 0.618 i) mod 1 of its bounds, a lattice that spreads the starts
+    over every parameter; each start has its own optimizer state, and the result is the
+    iteration with the lowest loss over all starts. The history's entries then hold the
+    best start's values, with `losses` and `start_values` of every start."""
     params0 = scene.params if params0 is None else params0
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
     names = [p.name for p in scene.config.probes]
@@ -170,7 +223,12 @@ def calibrate(
     def start(k):
         return 0.5 * sum(bounds[k]) if k == "time_offset" else float(get_path(params0, k))
 
-    z0 = {k: jnp.asarray(_to_unit(start(k), *bounds[k])) for k in bounds}
+    if not isinstance(starts, int) or isinstance(starts, bool) or starts < 1:
+        raise ValueError(f"starts must be an int >= 1, got {starts!r}")
+    if starts == 1:
+        z0 = {k: jnp.asarray(_to_unit(start(k), *bounds[k])) for k in bounds}
+    else:
+        z0 = {k: jnp.asarray(spread_starts(starts, i, *bounds[k])) for i, k in enumerate(bounds)}
 
     def values_of(z):
         return {k: lo + (hi - lo) * jax.nn.sigmoid(z[k]) for k, (lo, hi) in bounds.items()}
@@ -186,42 +244,51 @@ def calibrate(
             total = total + jnp.mean(((sim - y) / scales[name]) ** 2)
         return total / len(data), diag.flags
 
-    value_and_grad = jax.jit(jax.value_and_grad(loss_fn, has_aux=True))
+    value_and_grad = jax.value_and_grad(loss_fn, has_aux=True)
+    value_and_grad = jax.jit(value_and_grad if starts == 1 else jax.vmap(value_and_grad))
     opt_state = optimizer.init(z0)
     z = z0
     history: list[dict] = []
+    alive = np.ones(starts, bool)  # starts whose rollouts stay healthy (all, with one start)
     for it in range(steps + 1):
         t0 = time.perf_counter()
         (loss, flags), grad = value_and_grad(z)
-        gnorm = float(jnp.sqrt(sum(jnp.sum(g**2) for g in jax.tree_util.tree_leaves(grad))))
-        entry = dict(
-            iteration=it,
-            loss=float(loss),
-            grad_norm=gnorm,
-            seconds=time.perf_counter() - t0,
-            **{k: float(v) for k, v in values_of(z).items()},
-        )
+        bad = _unhealthy(loss, grad, flags, starts)
+        if starts > 1:  # a start that fails is frozen; the others go on
+            alive &= ~bad
+            loss = jnp.where(alive, loss, jnp.inf)
+        entry = _entry(it, loss, grad, values_of(z), time.perf_counter() - t0, starts)
+        gnorm = entry["grad_norm"]
         history.append(entry)
         if progress:
             shown = " ".join(f"{k}={entry[k]:.5g}" for k in bounds)
             stream = progress if hasattr(progress, "write") else sys.stdout
+            alive_note = f" starts={int(alive.sum())}/{starts}" if starts > 1 else ""
             print(
-                f"[calibrate] it {it:3d} loss={entry['loss']:.5g} |grad|={gnorm:.3g} {shown}",
+                f"[calibrate] it {it:3d} loss={entry['loss']:.5g} |grad|={gnorm:.3g} {shown}"
+                f"{alive_note}",
                 file=stream,
                 flush=True,
             )
-        if int(np.bitwise_or.reduce(np.asarray(flags))) & ~32:
-            raise CalibrationError(
-                f"iteration {it}: the rollout raised error flags {int(np.max(flags))} "
-                "(capacity overflow or a particle leaving the domain): size the scene's "
-                "capacities with a forward `simulate` first",
-                history,
-            )
-        if not (math.isfinite(entry["loss"]) and math.isfinite(gnorm)):
+        if np.all(bad if starts == 1 else ~alive):
+            error = int(np.bitwise_or.reduce(np.asarray(flags).ravel())) & ~32
+            if error:
+                raise CalibrationError(
+                    f"iteration {it}: the rollout raised error flags {error} "
+                    "(capacity overflow or a particle leaving the domain)"
+                    + (" in every start" if starts > 1 else "")
+                    + ": size the scene's capacities with a forward `simulate` first",
+                    history,
+                )
             raise CalibrationError(f"iteration {it}: loss or gradient is not finite", history)
         if it == steps:
             break
+        if starts > 1:
+            keep = jnp.asarray(alive)
+            grad = jax.tree_util.tree_map(lambda g, k=keep: jnp.where(k, g, 0.0), grad)
         updates, opt_state = optimizer.update(grad, opt_state, z)
+        if starts > 1:
+            updates = jax.tree_util.tree_map(lambda u, k=keep: jnp.where(k, u, 0.0), updates)
         z = optax.apply_updates(z, updates)
     best = min(history, key=lambda h: h["loss"])
     final = {k: best[k] for k in bounds}
