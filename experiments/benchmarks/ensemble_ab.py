@@ -30,7 +30,7 @@ from jaxmps.core.step import first_carry
 from jaxmps.driver import ensemble
 from jaxmps.driver.rollout import run_chunk
 
-SPACING = {"1k": 0.0224, "5k": 0.01, "20k": 0.005}  # fluid = 0.5 / l0^2
+SPACING = {"1k": 1 / 44, "5k": 1 / 100, "20k": 1 / 200}  # fluid = 0.5 / l0^2: 968, 5,000, 20,000
 
 
 def _timed(fn) -> float:
@@ -113,7 +113,7 @@ def main() -> None:
         print(row, flush=True)
         rows.append(row)
     name = "ensemble_ab" + (f"_{args.tag}" if args.tag else "")
-    write_table(rows, name)
+    write_table(name, rows)
 
 
 if __name__ == "__main__":

@@ -96,7 +96,7 @@ def main() -> None:
         f"{result.summary['time_per_member_step_s'] * 1e3:.2f} ms per member-step",
     )
     name = "sloshing_response" + (f"_{args.tag}" if args.tag else "")
-    write_table([*rows, summary], name)
+    write_table(name, [*rows, summary])
     _plot(rows, t1, os.path.join(RESULTS, name + ".png"))
 
 

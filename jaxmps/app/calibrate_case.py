@@ -83,6 +83,7 @@ def calibrate_case(
     t_from: float = 0.0,
     progress=True,
     say: Callable[[str], None] = print,
+    starts: int = 1,
 ) -> dict:
     """Fit `fit` ({key: (low, high)}) of `case` to its records over [t_from, case.t_end];
     returns the summary that is also written to `out`/summary.json (fitted values, losses,
@@ -122,6 +123,7 @@ def calibrate_case(
         smooth=smooth,
         progress=progress,
         out=history,
+        starts=starts,
     )
     offsets = {
         "before": 0.5 * sum(fit["time_offset"]) if "time_offset" in fit else 0.0,

@@ -386,6 +386,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
             truncate=args.truncate,
             checkpoint=args.checkpoint,
             t_from=args.t_from,
+            starts=args.starts,
             progress=False if args.quiet else (sys.stderr if args.json else True),
             say=lambda text: _say(args, text),
         )
@@ -503,6 +504,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--t-from", type=float, default=0.0, help="start of the fitted window [s]")
     c.add_argument("--iterations", type=int, default=20, help="optimizer iterations (20)")
     c.add_argument("--lr", type=float, default=0.1, help="Adam learning rate on the logit (0.1)")
+    c.add_argument(
+        "--starts",
+        type=int,
+        default=1,
+        help="a multi-start fit: K starts spread over the bounds, run as one ensemble (1)",
+    )
     c.add_argument(
         "--smooth", type=float, default=None, help="moving average of the simulation [s]"
     )
