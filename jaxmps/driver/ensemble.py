@@ -246,7 +246,8 @@ def ensemble(
             overwrite=overwrite,
         )
     record = _Members(m, writer, [p.name for p in config.probes])
-    record.frame(_host(state), 0.0, 0)
+    start = _host(state)
+    record.frame(start, float(np.max(start.time)), 0)
     run = _Run(max_regrow, sharding)
     carry = run.first_carry(config, batch, state)
     bar = _bar(progress, scene.name, n_total)
