@@ -1,13 +1,14 @@
 """Ensembles against sequential runs: cost per member-step, same scene, same process.
 
     python -m experiments.benchmarks.ensemble_ab [--sizes 1k 5k 20k] [--members 8]
-        [--steps 20] [--repeats 3] [--devices 1] [--tag NAME]
+        [--steps 20] [--repeats 3] [--devices 1 2] [--tag NAME]
 
 A swayed tank 1 m x 0.5 m (sun preset, its Courant step) at the size's spacing; M members
 with amplitudes 2..9 mm. "sequential": the solo compiled chunk (`rollout.run_chunk`) run for
 each member in turn; "ensemble": `ensemble.members_chunk` (the vmapped step, shared
-branches) over all M at once, its member axis over the first `--devices` devices (run with
-XLA_FLAGS=--xla_force_host_platform_device_count=2 for two host devices). Compile excluded;
+branches) over all M at once, its member axis over the first n devices for each n of
+`--devices` (run with XLA_FLAGS=--xla_force_host_platform_device_count=2 for two host
+devices). Compile excluded;
 each entry is the median of `--repeats` alternated rounds of `--steps` steps. Writes
 results/ensemble_ab[_TAG].{md,csv}: ms per member-step of each and their ratio
 (ensemble / sequential; below 1 the ensemble pays).
@@ -39,7 +40,7 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-def measure(size: str, members: int, steps: int, repeats: int, n_devices: int) -> dict:
+def measure(size: str, members: int, steps: int, repeats: int, device_counts: list[int]) -> list:
     scene = scenes.sloshing(
         length=1.0, depth=0.5, l0=SPACING[size], motion=jaxmps.Sway(amplitude=0.005, omega=5.3)
     )
@@ -47,50 +48,56 @@ def measure(size: str, members: int, steps: int, repeats: int, n_devices: int) -
     batch, _ = ensemble.grid(scene.params, {"motion.amplitude": 0.001 * (2 + np.arange(members))})
     solo = [ensemble.member(batch, k) for k in range(members)]
     carries = [first_carry(config, p, scene.state) for p in solo]
-    devices = jax.devices()[:n_devices]
-    sharding = ensemble._mesh(devices) if n_devices > 1 else None
-    state = ensemble._place(
-        jax.tree_util.tree_map(lambda a: np.broadcast_to(a, (members, *np.shape(a))), scene.state),
-        sharding,
-    )
-    placed = ensemble._place(batch, sharding)
-    run = ensemble._Run(0, sharding)
-    carry = run.first_carry(config, placed, state)
-
     t0 = time.perf_counter()
     seq = run_chunk.lower(config, solo[0], scene.state, carries[0], steps).compile()
     seq_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    with batching.members():
-        ens = ensemble.members_chunk.lower(config, placed, state, carry, steps).compile()
-    ens_compile = time.perf_counter() - t0
 
     def sequential():
         return [seq(p, scene.state, c) for p, c in zip(solo, carries, strict=True)]
 
-    def together():
-        return ens(placed, state, carry)
+    programs = {}
+    for n in device_counts:
+        sharding = ensemble._mesh(jax.devices()[:n]) if n > 1 else None
+        states = jax.tree_util.tree_map(
+            lambda a: np.broadcast_to(a, (members, *np.shape(a))), scene.state
+        )
+        state = ensemble._place(states, sharding)
+        placed = ensemble._place(batch, sharding)
+        carry = ensemble._Run(0, sharding).first_carry(config, placed, state)
+        t0 = time.perf_counter()
+        with batching.members():
+            ens = ensemble.members_chunk.lower(config, placed, state, carry, steps).compile()
+        programs[n] = (ens, (placed, state, carry), time.perf_counter() - t0)
 
-    sequential(), together()  # warm
-    t_seq, t_ens = [], []
-    for _ in range(repeats):
+    sequential()
+    for ens, args, _ in programs.values():
+        ens(*args)  # warm
+    t_seq, t_ens = [], {n: [] for n in programs}
+    for _ in range(repeats):  # alternated rounds
         t_seq.append(_timed(sequential))
-        t_ens.append(_timed(together))
+        for n, (ens, args, _) in programs.items():
+            t_ens[n].append(_timed(lambda e=ens, a=args: e(*a)))
     per = members * steps
-    a, b = statistics.median(t_seq) / per, statistics.median(t_ens) / per
-    return dict(
-        size=size,
-        fluid=config.n_fluid,
-        members=members,
-        devices=n_devices,
-        steps=steps,
-        sequential_ms=1e3 * a,
-        ensemble_ms=1e3 * b,
-        ratio=b / a,
-        ratios=" / ".join(f"{e / s:.2f}" for s, e in zip(t_seq, t_ens, strict=True)),
-        compile_sequential_s=seq_compile,
-        compile_ensemble_s=ens_compile,
-    )
+    a = statistics.median(t_seq) / per
+    rows = []
+    for n, (_, _, compile_s) in programs.items():
+        b = statistics.median(t_ens[n]) / per
+        rows.append(
+            dict(
+                size=size,
+                fluid=config.n_fluid,
+                members=members,
+                devices=n,
+                steps=steps,
+                sequential_ms=1e3 * a,
+                ensemble_ms=1e3 * b,
+                ratio=b / a,
+                ratios=" / ".join(f"{e / s:.2f}" for s, e in zip(t_seq, t_ens[n], strict=True)),
+                compile_sequential_s=seq_compile,
+                compile_ensemble_s=compile_s,
+            )
+        )
+    return rows
 
 
 def main() -> None:
@@ -99,19 +106,19 @@ def main() -> None:
     ap.add_argument("--members", type=int, default=8)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--devices", type=int, default=1)
+    ap.add_argument("--devices", type=int, nargs="+", default=[1])
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    if args.devices > len(jax.devices()):
+    if max(args.devices) > len(jax.devices()):
         raise SystemExit(
-            f"--devices {args.devices}: only {len(jax.devices())} here; for host devices set "
-            "XLA_FLAGS=--xla_force_host_platform_device_count=N"
+            f"--devices {max(args.devices)}: only {len(jax.devices())} here; for host devices "
+            "set XLA_FLAGS=--xla_force_host_platform_device_count=N"
         )
     rows = []
     for size in args.sizes:
-        row = measure(size, args.members, args.steps, args.repeats, args.devices)
-        print(row, flush=True)
-        rows.append(row)
+        for row in measure(size, args.members, args.steps, args.repeats, args.devices):
+            print(row, flush=True)
+            rows.append(row)
     name = "ensemble_ab" + (f"_{args.tag}" if args.tag else "")
     write_table(name, rows)
 
