@@ -69,9 +69,9 @@ def measure(size: str, members: int, steps: int, repeats: int, device_counts: li
             ens = ensemble.members_chunk.lower(config, placed, state, carry, steps).compile()
         programs[n] = (ens, (placed, state, carry), time.perf_counter() - t0)
 
-    sequential()
+    jax.block_until_ready(sequential())  # warm
     for ens, args, _ in programs.values():
-        ens(*args)  # warm
+        jax.block_until_ready(ens(*args))
     t_seq, t_ens = [], {n: [] for n in programs}
     for _ in range(repeats):  # alternated rounds
         t_seq.append(_timed(sequential))

@@ -73,6 +73,42 @@ def _take_members_rule(axis_size, in_batched, f, index):
     return gather(flat, index + offset), True
 
 
+def segment_sum(data: jnp.ndarray, segment_ids: jnp.ndarray, num_segments: int) -> jnp.ndarray:
+    """`jax.ops.segment_sum` for ids that lie in [0, num_segments) along the first axis of
+    data; under `batching.members()`, the members' sums as one over their segments laid end
+    to end (a batched scatter is as slow on XLA:CPU as a batched gather)."""
+
+    def plain(d, ids):
+        return jax.ops.segment_sum(d, ids, num_segments=num_segments, mode=IN_BOUNDS)
+
+    if not batching.sharing():
+        return plain(data, segment_ids)
+
+    @jax.custom_batching.custom_vmap
+    def members(d, ids):
+        return plain(d, ids)
+
+    @members.def_vmap
+    def rule(axis_size, in_batched, d, ids):
+        d_batched, ids_batched = in_batched
+        if not d_batched:
+            d = jnp.broadcast_to(d, (axis_size, *d.shape))
+        if not ids_batched:
+            ids = jnp.broadcast_to(ids, (axis_size, *ids.shape))
+        shape = (-1,) + (1,) * (ids.ndim - 1)
+        offset = (jnp.arange(axis_size, dtype=ids.dtype) * num_segments).reshape(shape)
+        flat = d.reshape(-1, *d.shape[ids.ndim :])
+        out = jax.ops.segment_sum(
+            flat,
+            (ids + offset).reshape(-1),
+            num_segments=axis_size * num_segments,
+            mode=IN_BOUNDS,
+        )
+        return out.reshape(axis_size, num_segments, *out.shape[1:]), True
+
+    return members(data, segment_ids)
+
+
 def gather(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
     """f[index] along the first axis of f, for indices that lie in [0, len(f)): one plain
     XLA gather. NumPy indexing adds a wrap of negative indices (a compare, add and select

@@ -219,9 +219,7 @@ def build(config: Config, system) -> Hierarchy:
     coupling = jnp.where(free[None, :], (-sums[:_LUMPED]).at[centre].add(system.diagonal), 0.0)
     lump = sums[_LUMPED]
     # level 1: A_1 = P^T (A P), summed over the rows of each cell
-    s1 = jax.ops.segment_sum(
-        coupling.at[centre].add(lump).T, cell, num_segments=n_cells + 1, mode=fusion.IN_BOUNDS
-    )
+    s1 = fusion.segment_sum(coupling.at[centre].add(lump).T, cell, n_cells + 1)
     stencils = [s1[:n_cells].T.reshape(STENCIL, STENCIL, ny, nx)]
     # where row i finds the coarse value at offset o: the grid padded by one cell on each side
     a, b = np.divmod(np.arange(STENCIL**2), STENCIL)
@@ -266,7 +264,7 @@ def precondition(config: Config, h: Hierarchy, matvec, diagonal, r: jnp.ndarray)
     omega = config.ppe.mg_omega
     x = omega * r / diagonal
     res = r - matvec(x)
-    rc = jax.ops.segment_sum(res, h.cell, num_segments=ny * nx + 1, mode=fusion.IN_BOUNDS)
+    rc = fusion.segment_sum(res, h.cell, ny * nx + 1)
     rc = rc[:-1].reshape(ny, nx)
     ec = config.ppe.mg_overcorrection * _grid_vcycle(config, h, 0, rc)
     padded = jnp.pad(ec, _R).ravel()
