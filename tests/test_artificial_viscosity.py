@@ -1,4 +1,4 @@
-"""Artificial viscosity (step.artificial_viscosity): approaching pairs only, central, conservative."""
+"""Artificial viscosity (step.artificial_viscosity): approaching pairs, central, conservative."""
 
 import math
 

@@ -14,6 +14,7 @@ the sun preset.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 
 import jaxmps
@@ -30,12 +31,14 @@ def main() -> None:
     ap.add_argument("--resolutions", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--gammas", type=float, nargs="+", default=[0.2, 1.0])
     ap.add_argument("--t-end", type=float, default=0.28)
+    ap.add_argument("--set", nargs="*", default=[], help="scene options KEY=VALUE (JSON values)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
+    options = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     rows, curves = [], []
     for gamma in args.gammas:
         for n in args.resolutions:
-            s = scenes.dam_break(l0=A / n, gamma=gamma)
+            s = scenes.dam_break(l0=A / n, gamma=gamma, **options)
             try:
                 r = jaxmps.simulate(s, args.t_end, save_every=max(1, n // 10), progress=False)
             except jaxmps.SimulationError as exc:

@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--gammas", nargs="+", default=["0.2", "1.0"])
     ap.add_argument("--save-every", type=float, nargs="+", default=[5.0])
     ap.add_argument("--t-end", type=float, default=2.0)
-    ap.add_argument("--method", default="classic", choices=("classic", "sun"))
+    ap.add_argument("--method", default="classic", choices=("classic", "sun", "enhanced"))
     ap.add_argument("--variants", nargs="+", default=["{}"])
     ap.add_argument("--tag", default="")
     args = ap.parse_args()

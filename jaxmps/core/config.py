@@ -125,6 +125,13 @@ class Method:
         dynamic_stabilisation: the dynamic stabilisation (DS) of Tsuruta, Khayyer & Gotoh
             (2013, Comput. Fluids 82:158) after the pressure correction (step.stabilise).
         ds_distance: in units of l0; DS acts on pairs closer than this (d_DS / l0).
+        artificial_viscosity: a pairwise artificial viscosity on approaching pairs after
+            Monaghan (1992, Annu. Rev. Astron. Astrophys. 30:543), in the explicit part
+            (step.artificial_viscosity; coefficient Params.av_alpha, velocity scale
+            sqrt(|g| l0)).
+        av_walls: the artificial viscosity counts wall and dummy neighbours (at their own
+            velocity) as well as fluid ones (off: fluid pairs only; with the walls the
+            floor drags a dam break).
         compressibility: kappa [1/Pa] in the PPE diagonal term kappa rho/dt^2 p (keeps the
             system definite for an isolated splash; 0.45e-9 is water).
         source: PPE source term. "density": gamma rho/dt^2 (n* - n0)/n0 (Koshizuka & Oka);
@@ -151,6 +158,8 @@ class Method:
     collision_restitution: float = 0.2
     dynamic_stabilisation: bool = False
     ds_distance: float = 0.9
+    artificial_viscosity: bool = False
+    av_walls: bool = False
     compressibility: float = 0.45e-9
     source: str = "density"
     density_reference: str = "start"
@@ -398,6 +407,8 @@ FLAT_KEYS = (
     "collision_restitution",
     "dynamic_stabilisation",
     "ds_distance",
+    "artificial_viscosity",
+    "av_walls",
     "compressibility",
     "cg_tol",
     "cg_maxiter",

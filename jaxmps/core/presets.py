@@ -7,12 +7,19 @@
 - `sun()`: all four modifications of Sun, Djidjeli, Xing, Cheng & Javed: mixed source
   (velocity divergence plus density deviation at the start of the step), Neumann walls,
   particle shifting and the fine cell link.
+- `enhanced()`: sun with a pairwise artificial viscosity on approaching fluid pairs
+  (Monaghan 1992; `step.artificial_viscosity`, alpha = 5), which damps the growing lattice
+  modes of the tank at rest (docs/decisions.md, "Artificial viscosity").
 """
 
 from __future__ import annotations
 
 # settings that belong to a switch (used when one modification is switched on alone)
-DEPENDS = {"source": ("gamma", "density_reference"), "shifting": ("shift_coefficient",)}
+DEPENDS = {
+    "source": ("gamma", "density_reference"),
+    "shifting": ("shift_coefficient",),
+    "artificial_viscosity": ("av_walls", "av_alpha"),
+}
 
 
 def classic() -> dict:
@@ -42,8 +49,14 @@ def sun() -> dict:
     )
 
 
-PRESETS = {"classic": classic, "sun": sun}
-PARAM_KEYS = ("gamma", "shift_coefficient")
+def enhanced() -> dict:
+    """sun, with the artificial viscosity on fluid pairs at alpha = 5 (one setting for
+    every scene; the measurements behind it: docs/decisions.md)."""
+    return dict(sun(), artificial_viscosity=True, av_walls=False, av_alpha=5.0)
+
+
+PRESETS = {"classic": classic, "sun": sun, "enhanced": enhanced}
+PARAM_KEYS = ("gamma", "shift_coefficient", "av_alpha")
 
 
 def resolve(method: str | dict, overrides: dict) -> tuple[dict, dict]:

@@ -51,7 +51,8 @@ class Params:
     source (1 in Koshizuka & Oka 1996, 0.2 in the textbook sample code); shift_coefficient:
     C of the particle shifting (shifting.py; used only when Config.shifting is on); motion:
     the tank motion (`jaxmps.core.motion`, a pytree of differentiable numbers) or None for a
-    fixed tank.
+    fixed tank; av_alpha: alpha of the artificial viscosity (Config.artificial_viscosity;
+    None when not given, read as 0).
     """
 
     dt: jnp.ndarray
@@ -62,6 +63,7 @@ class Params:
     gamma: jnp.ndarray
     shift_coefficient: jnp.ndarray
     motion: object = None
+    av_alpha: object = None
 
     def replace(self, **changes) -> Params:
         return dataclasses.replace(self, **changes)
@@ -70,6 +72,8 @@ class Params:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "av_alpha" and v is None:
+                continue
             if f.name == "motion":
                 out[f.name] = (
                     None
@@ -114,6 +118,7 @@ def check_physical(values: dict) -> None:
         "nu": (lambda v: v >= 0, ">= 0 [m^2/s]"),
         "gamma": (lambda v: v >= 0, ">= 0"),
         "shift_coefficient": (lambda v: v >= 0, ">= 0"),
+        "av_alpha": (lambda v: v >= 0, ">= 0"),
         "dt": (lambda v: v > 0, "> 0 [s]"),
         "dt_ref": (lambda v: v > 0, "> 0 [s]"),
     }
@@ -148,6 +153,7 @@ def make_params(
     gamma: float = 0.2,
     shift_coefficient: float = 0.0,
     motion=None,
+    av_alpha: float | None = None,
     dt_ref: float | None = None,
     dtype: str = "float64",
 ) -> Params:
@@ -161,6 +167,7 @@ def make_params(
             nu=nu,
             gamma=gamma,
             shift_coefficient=shift_coefficient,
+            av_alpha=av_alpha,
         )
     )
     as_array = lambda v: jnp.asarray(v, dtype=dtype)  # noqa: E731
@@ -173,6 +180,7 @@ def make_params(
         gamma=as_array(gamma),
         shift_coefficient=as_array(shift_coefficient),
         motion=None if motion is None else as_motion_arrays(motion, dtype),
+        av_alpha=None if av_alpha is None else as_array(av_alpha),
     )
 
 

@@ -270,6 +270,44 @@ def stabilise(
     return _push_pairs(config, p, position, velocity, dt, target, deficit)
 
 
+def artificial_viscosity(
+    config: Config, params: Params, p: Pairs, velocity: jnp.ndarray
+) -> jnp.ndarray:
+    """The acceleration (n_fluid, d) of a pairwise artificial viscosity after Monaghan (1992,
+    Annu. Rev. Astron. Astrophys. 30:543, eq. 4.1-4.2, beta = 0), in MPS form.
+
+    For a fluid particle i and a neighbour j within re_density l0 that approach each other,
+    v_ij . r_ij < 0 (v_ij = u_i - u_j, r_ij = x_i - x_j; the same product as
+    (u_j - u_i) . (x_j - x_i)),
+        mu_ij = l0 v_ij . r_ij / (|r_ij|^2 + eta^2),   eta^2 = 0.01 l0^2,
+        Pi_ij = -alpha c mu_ij  (>= 0; 0 for receding pairs),
+    a pair pressure (per unit density) that enters as the MPS gradient does,
+        du_i/dt = (d/n0) sum_j Pi_ij (x_i - x_j) / |r_ij|^2 w_ij,
+    central and antisymmetric in i, j: linear and angular momentum are conserved between
+    fluid particles. alpha = Params.av_alpha; c = sqrt(|g| l0), the velocity scale of the
+    lattice's own sliding mode (growth ~ sqrt(g/l0), docs/decisions.md), which needs neither
+    the scene's depth nor a sound speed. On a smooth field, summed over both signs, the term is
+    (alpha c l0/8) (lap u + 2 grad div u): Monaghan's 2-D nu = alpha c h/8 with h -> l0, so
+    nu_art ~ alpha sqrt(g) l0^1.5 -> 0 with resolution. Wall and dummy neighbours count at
+    their own velocity (the wall's) when Config.av_walls, else only fluid neighbours.
+    """
+    nf = config.n_fluid
+    l0 = config.l0
+    dist = p.dist[:nf]
+    w = p.w_density[:nf]
+    approach = operators.along(p, velocity, nf)  # (u_j - u_i) . (x_j - x_i)
+    use = (w > 0) & (approach < 0)
+    if not config.method.av_walls:
+        use = use & (p.index[:nf] < nf)
+    g = jnp.sqrt(operators.dot(params.gravity, params.gravity))
+    c = jnp.sqrt(g * l0)
+    alpha = 0.0 if params.av_alpha is None else params.av_alpha
+    d2 = jnp.where(use, dist * dist, 1.0)
+    pi = -alpha * c * l0 * approach / (d2 + 0.01 * l0 * l0)  # Pi_ij >= 0 where used
+    coef = jnp.where(use, pi * w / d2, 0.0)
+    return -config.dim / config.n0 * operators.sum_along(p, coef)
+
+
 def _measure_probes(config: Config, state: State) -> jnp.ndarray:
     if not config.probes:
         return jnp.zeros((0,), state.position.dtype)
@@ -327,6 +365,9 @@ def advance(
         else:  # tank-frame fictitious forces (motion.py)
             with jax.named_scope("motion"):
                 body = params.motion.body_force(params.gravity, state.time, x0[:nf], u0[:nf])
+        if config.method.artificial_viscosity:
+            with jax.named_scope("artificial_viscosity"):
+                body = body + artificial_viscosity(config, params, pairs_n, u0)
         u_star = u0.at[:nf].add(dt * (params.nu * lap_u + body))
         x_star = x0.at[:nf].add(dt * u_star[:nf])
     search = _refresh(config, search, x_star, u_star)
