@@ -66,7 +66,9 @@ def measure(size: str, members: int, steps: int, repeats: int, device_counts: li
         carry = ensemble._Run(0, sharding).first_carry(config, placed, state)
         t0 = time.perf_counter()
         with batching.members():
-            ens = ensemble.members_chunk.lower(config, placed, state, carry, steps).compile()
+            mesh = None if sharding is None else sharding.mesh
+            ens = ensemble.members_chunk.lower(config, placed, state, carry, steps, mesh)
+            ens = ens.compile()
         programs[n] = (ens, (placed, state, carry), time.perf_counter() - t0)
 
     jax.block_until_ready(sequential())  # warm

@@ -104,10 +104,22 @@ def grid(params: Params, values: dict) -> tuple[Params, dict]:
     return stack(members), table
 
 
-@functools.partial(jax.jit, static_argnums=(0, 4))
-def members_chunk(config, params: Params, state, carry, n_steps: int):
-    """n_steps of every member from its carry: the vmapped `step.scan_steps`."""
-    return jax.vmap(lambda p, s, c: scan_steps(config, p, s, c, n_steps))(params, state, carry)
+@functools.partial(jax.jit, static_argnums=(0, 4, 5))
+def members_chunk(config, params: Params, state, carry, n_steps: int, mesh=None):
+    """n_steps of every member from its carry: the vmapped `step.scan_steps`. With a `mesh`
+    (one axis, `AXIS`) each device runs the vmap over its own members (`jax.shard_map`): the
+    members' shared branches and their CG loops then wait only for the members of the same
+    device, with no communication between devices."""
+
+    def local(p, s, c):
+        return jax.vmap(lambda p, s, c: scan_steps(config, p, s, c, n_steps))(p, s, c)
+
+    if mesh is None:
+        return local(params, state, carry)
+    spec = jax.sharding.PartitionSpec(AXIS)
+    return jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(
+        params, state, carry
+    )
 
 
 @functools.partial(jax.jit, static_argnums=(0,))
@@ -339,8 +351,9 @@ class _Run:
         key = (config, n_steps, size(batch), self.sharding)
         if key not in _COMPILED:
             t0 = clock.perf_counter()
+            mesh = None if self.sharding is None else self.sharding.mesh
             with batching.members():
-                lowered = members_chunk.lower(config, batch, state, carry, n_steps)
+                lowered = members_chunk.lower(config, batch, state, carry, n_steps, mesh)
             _COMPILED[key] = lowered.compile()
             self.timing["compile"] += clock.perf_counter() - t0
         t0 = clock.perf_counter()
