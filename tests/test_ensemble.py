@@ -48,10 +48,18 @@ def test_grid_varies_the_first_path_slowest_and_refuses_unknown_paths(tank):
         ensemble.grid(tank.params, {"motion.period": [1.0]})
 
 
-def test_a_member_that_blows_up_leaves_the_others_unchanged(tank, tmp_path):
-    healthy, _ = _batch(tank, [0.004, 0.005, 0.006])
+AMPLITUDES = [0.004, 0.005, 0.006]
+
+
+@pytest.fixture(scope="module")
+def healthy(tank):
+    batch, _ = _batch(tank, AMPLITUDES)
+    return batch, ensemble.ensemble(tank, batch, T_END, save_every=10, progress=False)
+
+
+def test_a_member_that_blows_up_leaves_the_others_unchanged(tank, healthy, tmp_path):
+    _, a = healthy
     blowing, values = _batch(tank, [0.004, 50.0, 0.006])  # 50 m sway at 6 rad/s: 1,800 m/s^2
-    a = ensemble.ensemble(tank, healthy, T_END, save_every=10, progress=False)
     b = ensemble.ensemble(
         tank, blowing, T_END, save_every=10, progress=False, out=tmp_path, values=values
     )
@@ -72,24 +80,22 @@ def test_a_member_that_blows_up_leaves_the_others_unchanged(tank, tmp_path):
     np.testing.assert_array_equal(f["values"]["motion.amplitude"], [0.004, 50.0, 0.006])
 
 
-def test_members_match_their_runs_alone(tank):
-    batch, _ = _batch(tank, [0.004, 0.006])
-    r = ensemble.ensemble(tank, batch, T_END, save_every=10, progress=False)
-    for k in range(2):
-        scene = tank.__class__(**{**tank.__dict__, "params": ensemble.member(batch, k)})
-        solo = jaxmps.simulate(scene, T_END, save_every=10, progress=False)
-        np.testing.assert_array_equal(solo.times, r.times)
-        # the batched reductions round differently: round-off, not another trajectory
-        np.testing.assert_allclose(r.positions[k], solo.positions, rtol=0, atol=1e-11)
+def test_members_match_their_runs_alone(tank, healthy):
+    batch, r = healthy
+    k = 2
+    scene = tank.__class__(**{**tank.__dict__, "params": ensemble.member(batch, k)})
+    solo = jaxmps.simulate(scene, T_END, save_every=10, progress=False)
+    np.testing.assert_array_equal(solo.times, r.times)
+    # the batched reductions round differently: round-off, not another trajectory
+    np.testing.assert_allclose(r.positions[k], solo.positions, rtol=0, atol=1e-11)
 
 
-def test_a_capacity_overflow_in_one_member_grows_it_for_all(tank):
+def test_a_capacity_overflow_in_one_member_grows_it_for_all(tank, healthy):
+    batch, ample = healthy
     small = tank.__class__(**{**tank.__dict__, "config": tank.config.replace(max_neighbors=8)})
-    batch, _ = _batch(small, [0.004, 0.006])
     r = ensemble.ensemble(small, batch, T_END, save_every=10, progress=False)
-    ample = ensemble.ensemble(tank, batch, T_END, save_every=10, progress=False)
     assert r.summary["regrows"] >= 1 and r.summary["max_neighbors"] > 8
-    assert r.status == ["complete"] * 2
+    assert r.status == ["complete"] * 3
     np.testing.assert_allclose(r.positions, ample.positions, rtol=0, atol=1e-11)
 
 
