@@ -43,8 +43,8 @@ from jaxmps.core.flags import ADVICE, CAPACITY, FATAL, describe
 from jaxmps.core.state import Params, get_path, with_path
 from jaxmps.core.step import first_carry, rollout_steps, scan_steps
 from jaxmps.core.timestep import check_time_step
-from jaxmps.driver import capacities, io
-from jaxmps.driver.simulate import SimulationError, frame_steps
+from jaxmps.driver import io
+from jaxmps.driver.simulate import frame_steps, regrown
 
 AXIS = "member"
 
@@ -364,12 +364,7 @@ class _Run:
 
     def grow(self, config, flags: int, diag):
         self.regrows += 1
-        if self.regrows > self.max_regrow:
-            raise SimulationError(
-                f"capacity still overflows after {self.max_regrow} regrowths "
-                f"({config.capacities()}): particles are clustering; reduce dt or enable collisions"
-            )
-        return capacities.grow(config, flags, diag)
+        return regrown(config, flags, diag, self.regrows, self.max_regrow)
 
 
 class _Members:

@@ -424,13 +424,19 @@ class _Chunks:
     def grow(self, config, flags: int, diag):
         """The Config with the overflowed capacities grown (at most max_regrow times)."""
         self.regrows += 1
-        if self.regrows > self.max_regrow:
-            raise SimulationError(
-                f"capacity still overflows after {self.max_regrow} regrowths "
-                f"({config.capacities()}): particles are clustering; "
-                "reduce dt or enable collisions"
-            )
-        return capacities.grow(config, flags, diag)
+        return regrown(config, flags, diag, self.regrows, self.max_regrow)
+
+
+def regrown(config, flags: int, diag, regrows: int, max_regrow: int):
+    """`capacities.grow` for the regrowth number `regrows` of a run; past max_regrow a
+    SimulationError (the particles are clustering, growing would not end)."""
+    if regrows > max_regrow:
+        raise SimulationError(
+            f"capacity still overflows after {max_regrow} regrowths "
+            f"({config.capacities()}): particles are clustering; "
+            "reduce dt or enable collisions"
+        )
+    return capacities.grow(config, flags, diag)
 
 
 def _reopen(out, scene, params, outputs: dict) -> tuple[io.Writer, dict]:
