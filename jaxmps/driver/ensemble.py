@@ -222,30 +222,20 @@ def ensemble(
     the members vary (stored, and shown by the sweep plot). Returns an `EnsembleResult`;
     a failed member does not stop the others (its status says why)."""
     config = scene.config
-    m = size(params)
-    dt = float(scene.params.dt)
-    solo = [member(params, k) for k in range(m)]
-    for k, p in enumerate(solo):
-        if not np.isclose(float(p.dt), dt, rtol=1e-12, atol=0):
-            raise ValueError(
-                f"member {k} has dt = {float(p.dt):g} s, the scene {dt:g} s: the members of an "
-                "ensemble share one fixed step; build the scene with the dt they need"
-            )
-        try:
-            check_time_step(config, p, scene.meta["u_ref"])
-        except ValueError as exc:
-            raise ValueError(f"member {k}: {exc}") from None
+    solo = _checked_members(scene, params)
+    m, dt = len(solo), float(scene.params.dt)
     save_every, n_total = frame_steps(t_end, scene.params, save_every)
     devices = list(jax.devices() if devices is None else devices)
-    padded = math.ceil(m / len(devices)) * len(devices)
     sharding = _mesh(devices) if len(devices) > 1 else None
-    pad = lambda a: np.concatenate([np.asarray(a)] + [np.asarray(a)[:1]] * (padded - m))  # noqa: E731
+    pad = functools.partial(_padded, to=math.ceil(m / len(devices)) * len(devices))
     batch = _place(jax.tree_util.tree_map(pad, params), sharding)
     state = _place(
-        jax.tree_util.tree_map(lambda a: np.broadcast_to(a, (padded, *np.shape(a))), scene.state),
-        sharding,
+        jax.tree_util.tree_map(lambda a: pad(np.asarray(a)[None]), scene.state), sharding
     )
     values = {k: np.asarray(v, dtype=float) for k, v in (values or {}).items()}
+    for key, v in values.items():
+        if v.shape != (m,):
+            raise ValueError(f"values[{key!r}] has {v.size} entries for {m} members")
     writer = None
     if out is not None and jax.process_index() == 0:
         writer = io.EnsembleWriter(
@@ -278,8 +268,8 @@ def ensemble(
             failed = live & (flags & FATAL != 0)
             for k in np.flatnonzero(failed):
                 record.fail(k, _failure(host, k, done, dt))
-            frozen = _place(pad(~record.running), sharding)
             if np.any(~record.running):
+                frozen = _place(pad(~record.running), sharding)
                 new_state = run.placed(_keep(frozen, state, new_state))
                 new_carry = run.placed(_keep(frozen, carry, new_carry))
             state, carry = new_state, new_carry
@@ -313,6 +303,29 @@ def ensemble(
         if writer:
             writer.close(status, record.statuses(status), summary)
     return record.result(scene, values, [p.to_dict() for p in solo], summary, writer)
+
+
+def _checked_members(scene, params: Params) -> list[Params]:
+    """The members of `params`, each checked: the scene's fixed step, within its limits."""
+    dt = float(scene.params.dt)
+    solo = [member(params, k) for k in range(size(params))]
+    for k, p in enumerate(solo):
+        if not np.isclose(float(p.dt), dt, rtol=1e-12, atol=0):
+            raise ValueError(
+                f"member {k} has dt = {float(p.dt):g} s, the scene {dt:g} s: the members of an "
+                "ensemble share one fixed step; build the scene with the dt they need"
+            )
+        try:
+            check_time_step(scene.config, p, scene.meta["u_ref"])
+        except ValueError as exc:
+            raise ValueError(f"member {k}: {exc}") from None
+    return solo
+
+
+def _padded(a, to: int) -> np.ndarray:
+    """`a` (member axis first) filled up to `to` members with copies of its first."""
+    a = np.asarray(a)
+    return np.concatenate([a, np.repeat(a[:1], to - len(a), axis=0)])
 
 
 def _failure(host, k: int, done: int, dt: float) -> str:
