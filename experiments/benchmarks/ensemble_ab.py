@@ -57,13 +57,13 @@ def measure(size: str, members: int, steps: int, repeats: int, device_counts: li
 
     programs = {}
     for n in device_counts:
-        sharding = ensemble._mesh(jax.devices()[:n]) if n > 1 else None
+        sharding = ensemble.member_sharding(jax.devices()[:n]) if n > 1 else None
         states = jax.tree_util.tree_map(
             lambda a: np.broadcast_to(a, (members, *np.shape(a))), scene.state
         )
-        state = ensemble._place(states, sharding)
-        placed = ensemble._place(batch, sharding)
-        carry = ensemble._Run(0, sharding).first_carry(config, placed, state)
+        state = ensemble.place(states, sharding)
+        placed = ensemble.place(batch, sharding)
+        carry = ensemble.first_carries(config, placed, state, sharding)
         t0 = time.perf_counter()
         with batching.members():
             mesh = None if sharding is None else sharding.mesh

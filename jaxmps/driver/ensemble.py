@@ -127,6 +127,21 @@ def members_first_carry(config, params: Params, state):
     return jax.vmap(lambda p, s: first_carry(config, p, s))(params, state)
 
 
+def first_carries(config, batch: Params, state, sharding=None):
+    """Every member's `step.first_carry`, on the member sharding (None: one device)."""
+    with batching.members():
+        carry = members_first_carry(config, batch, state)
+    return _resharded(carry, sharding)
+
+
+def _resharded(tree, sharding):
+    """`tree` on the member sharding (a compiled program's outputs may come back on another
+    layout of the same devices); unchanged on one device."""
+    if sharding is None:
+        return tree
+    return jax.tree_util.tree_map(lambda a: jax.device_put(a, sharding), tree)
+
+
 @jax.jit
 def _keep(frozen: jnp.ndarray, old, new):
     """`new`, with the members marked `frozen` (M,) keeping `old`."""
@@ -146,12 +161,13 @@ def rollout_members(scene, params: Params, n_steps: int, *, state=None):
 
 
 # ----------------------------------------------------------------------------- devices
-def _mesh(devices) -> jax.sharding.NamedSharding:
+def member_sharding(devices) -> jax.sharding.NamedSharding:
+    """The sharding of the member axis over `devices` (a one-axis `Mesh`)."""
     mesh = jax.sharding.Mesh(np.asarray(devices), (AXIS,))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(AXIS))
 
 
-def _place(tree, sharding):
+def place(tree, sharding):
     """Every leaf (member axis first) as a global array sharded along the member axis; each
     process contributes the shards of its own devices from its (identical) host copy."""
     if sharding is None:
@@ -226,12 +242,10 @@ def ensemble(
     m, dt = len(solo), float(scene.params.dt)
     save_every, n_total = frame_steps(t_end, scene.params, save_every)
     devices = list(jax.devices() if devices is None else devices)
-    sharding = _mesh(devices) if len(devices) > 1 else None
+    sharding = member_sharding(devices) if len(devices) > 1 else None
     pad = functools.partial(_padded, to=math.ceil(m / len(devices)) * len(devices))
-    batch = _place(jax.tree_util.tree_map(pad, params), sharding)
-    state = _place(
-        jax.tree_util.tree_map(lambda a: pad(np.asarray(a)[None]), scene.state), sharding
-    )
+    batch = place(jax.tree_util.tree_map(pad, params), sharding)
+    state = place(jax.tree_util.tree_map(lambda a: pad(np.asarray(a)[None]), scene.state), sharding)
     values = {k: np.asarray(v, dtype=float) for k, v in (values or {}).items()}
     for key, v in values.items():
         if v.shape != (m,):
@@ -269,7 +283,7 @@ def ensemble(
             for k in np.flatnonzero(failed):
                 record.fail(k, _failure(host, k, done, dt))
             if np.any(~record.running):
-                frozen = _place(pad(~record.running), sharding)
+                frozen = place(pad(~record.running), sharding)
                 new_state = run.placed(_keep(frozen, state, new_state))
                 new_carry = run.placed(_keep(frozen, carry, new_carry))
             state, carry = new_state, new_carry
@@ -350,15 +364,10 @@ class _Run:
         self.timing = {"compile": 0.0, "run": 0.0}
 
     def placed(self, tree):
-        """`tree` on the member sharding (a compiled chunk's outputs may come back on
-        another layout of the same devices)."""
-        if self.sharding is None:
-            return tree
-        return jax.tree_util.tree_map(lambda a: jax.device_put(a, self.sharding), tree)
+        return _resharded(tree, self.sharding)
 
     def first_carry(self, config, batch, state):
-        with batching.members():
-            return self.placed(members_first_carry(config, batch, state))
+        return first_carries(config, batch, state, self.sharding)
 
     def chunk(self, config, batch, state, carry, n_steps: int):
         key = (config, n_steps, size(batch), self.sharding)
