@@ -32,8 +32,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxmps.core.flags import Flag
 from jaxmps.core.state import Params, get_path, with_path
 from jaxmps.driver.rollout import rollout
+
+SOFT = int(Flag.CG_NOT_CONVERGED)  # a flag that does not stop a fit
 
 
 class CalibrationError(RuntimeError):
@@ -85,10 +88,10 @@ def spread_starts(k: int, i: int, lo: float, hi: float) -> np.ndarray:
 
 
 def _unhealthy(loss, grad, flags, starts: int) -> np.ndarray:
-    """Per start: error flags in its rollout (other than CG_NOT_CONVERGED, 32) or a
-    non-finite loss or gradient."""
+    """Per start: error flags in its rollout (other than CG_NOT_CONVERGED) or a non-finite
+    loss or gradient."""
     flags = np.asarray(flags).reshape(starts, -1) if starts > 1 else np.asarray(flags)[None]
-    errors = np.bitwise_or.reduce(flags, axis=1) & ~32 != 0
+    errors = np.bitwise_or.reduce(flags, axis=1) & ~SOFT != 0
     finite = np.isfinite(np.asarray(loss)).reshape(-1)
     for g in jax.tree_util.tree_leaves(grad):
         finite &= np.isfinite(np.asarray(g)).reshape(starts, -1).all(axis=1)
@@ -271,7 +274,7 @@ def calibrate(
                 flush=True,
             )
         if np.all(bad if starts == 1 else ~alive):
-            error = int(np.bitwise_or.reduce(np.asarray(flags).ravel())) & ~32
+            error = int(np.bitwise_or.reduce(np.asarray(flags).ravel())) & ~SOFT
             if error:
                 raise CalibrationError(
                     f"iteration {it}: the rollout raised error flags {error} "
