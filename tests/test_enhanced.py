@@ -17,22 +17,22 @@ def test_enhanced_is_sun_with_the_artificial_viscosity():
 
 @pytest.fixture(scope="module")
 def rest():
-    """The 0.4 m x 0.2 m tank at h/20 for 0.8 s with frames every 5 steps, both presets."""
+    """The 0.4 m x 0.2 m tank at h/20 for 1.5 s with frames every 5 steps, both presets."""
     out = {}
     for method in ("sun", "enhanced"):
         tank = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, method=method)
-        r = jaxmps.simulate(tank, 0.8, save_every=5, progress=False)
+        r = jaxmps.simulate(tank, 1.5, save_every=5, progress=False)
         out[method] = validation.hydrostatic_errors(r)
     return out
 
 
 def test_a_tank_at_rest_with_enhanced_is_quieter_than_with_sun(rest):
     sun, enhanced = rest["sun"], rest["enhanced"]
-    # measured: worst frame 0.025 against 0.096 rho g h, noise 0.017 against 0.032, the
-    # fastest particle in the second half 0.075 against 0.32 sqrt(g h)
+    # measured: worst frame 0.030 against 0.18 rho g h (sun's field flips), noise 0.020
+    # against 0.057, the fastest particle in the second half 0.13 against 0.46 sqrt(g h)
     assert enhanced["worst_frame_noise"] < 0.05  # no flip of the whole field
     assert enhanced["noisy_frames"] == 0
-    assert enhanced["interior_noise"] < 0.7 * sun["interior_noise"]
+    assert enhanced["interior_noise"] < 0.5 * sun["interior_noise"]
     assert enhanced["late_max_speed"] < 0.5 * sun["late_max_speed"]
     assert abs(enhanced["bottom_pressure_error"]) < 0.02
     assert np.isfinite(sun["worst_frame_noise"])

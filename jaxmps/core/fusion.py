@@ -60,8 +60,8 @@ def _take_members(f: jnp.ndarray, index: jnp.ndarray) -> jnp.ndarray:
 @_take_members.def_vmap
 def _take_members_rule(axis_size, in_batched, f, index):
     """M members' gathers as one: f (M, N, ...) read as (M N, ...) and member m's ids
-    offset by m N. XLA:CPU lowers a gather with a batch dimension to a loop that costs
-    several times the plain gather (docs/decisions.md)."""
+    offset by m N: XLA:CPU lowers a gather with a batch dimension to a slow loop
+    (docs/decisions.md, "Ensembles")."""
     f_batched, index_batched = in_batched
     if not f_batched:
         return gather(f, index), True

@@ -7,8 +7,8 @@ The members share the scene's particles, switches and fixed time step; they diff
 Params leaf (motion, gamma, shift coefficient, gravity, viscosity). `members_chunk` vmaps the
 step over the member axis, traced inside `batching.members()` so that a neighbour search or a
 multigrid build runs when some member needs it, not on every step; each member's values are
-those of its run alone up to the round-off of batched reductions (2e-14 m in positions
-after 40 steps: tests/test_ensemble.py). With more than one device the member axis is
+those of its run alone up to the round-off of batched reductions (tests/test_ensemble.py).
+With more than one device the member axis is
 sharded over them (a `Mesh` with one axis, `NamedSharding` on the leading axis); the member
 count is padded to a multiple of the devices with copies of the first member, left out of the
 results. Under `jax.distributed.initialize()` the same code runs over every host's devices:
