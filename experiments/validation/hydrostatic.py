@@ -16,7 +16,10 @@ top row, corners and any interior particle flagged at random), and the run time;
 each frame's fastest particle (/ sqrt(g h)) and the share of frames where it exceeds 0.03, the
 statistics of the bursts that a maximum over them does not give;
 `max_u_by_quarter`: max |u| / sqrt(g h) in each quarter of the run,
-where a slow disorder shows. `--save-every` is the frame interval in steps per resolution h/10
+where a slow disorder shows; `density_rms`, `noise_density_corr`, `noise_per_density`: the
+RMS of the interior particles' (n - n0)/n0 over the second half, and the correlation and
+slope of the pressure noise against it (jaxmps.post.validation.density_noise).
+`--save-every` is the frame interval in steps per resolution h/10
 (scaled with the resolution; 0 writes every step), `--gammas` the source relaxation (`none`
 keeps the preset's). Each of `--variants` (JSON dicts of scene options, e.g. '{"search_lead":
 0}') runs every resolution and gamma (a variant's own "gamma" wins). `--method` is the preset:
@@ -85,6 +88,7 @@ def main() -> None:
         quarters = np.array_split(speed / math.sqrt(9.81 * depth), 4)
         late_speed = speed[len(speed) // 2 :] / math.sqrt(9.81 * depth)
         energy = validation.fluid_energy(r)
+        density = validation.density_noise(r, s.config)
         n_surface = np.asarray(r.diagnostics["n_surface"])
         late_surface = n_surface[len(n_surface) // 2 :]
         rows.append(
@@ -110,6 +114,7 @@ def main() -> None:
                     f"{np.median(late_surface):.0f} ({late_surface.min()}-{late_surface.max()})"
                 ),
                 surface_rise_l0=e["surface_rise"],
+                **density,
                 energy_drift=energy[-1] / energy[0] - 1,
                 run_s=sm["run_time_s"],
                 ms_per_step=1e3 * sm["time_per_step_s"],

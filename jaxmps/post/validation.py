@@ -1,5 +1,5 @@
 """Measures that compare a run with references: the dam-break surge front against Martin &
-Moyce (1952), and a tank at rest against hydrostatics."""
+Moyce (1952), and a tank at rest against hydrostatics (and what its pressure noise follows)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from importlib import resources
 
 import numpy as np
 
-from jaxmps.core.config import FLUID
+from jaxmps.core.config import FLUID, Config
 
 
 def martin_moyce() -> np.ndarray:
@@ -115,6 +115,66 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
         "late_max_speed": float(speed[late].max() / math.sqrt(g * h)),
         "escaped": int((~inside[-1]).sum()),
         "surface_rise": float((y[-1].max() - y[0].max()) / l0),
+    }
+
+
+def number_density_deviation(config: Config, positions: np.ndarray) -> np.ndarray:
+    """(n_i - n0) / n0 (frames, n_active) of the fluid and wall particles (the first n_active
+    of the scene's order) in each frame of positions (frames, N, d),
+    n_i = sum_j w(r_ij) within re_density l0 (operators.number_density) from a neighbour
+    search at the frame's positions. A frame whose neighbours overflow the scene's table is
+    refused, not cut."""
+    import jax
+
+    from jaxmps.core import neighbors, operators
+
+    @jax.jit
+    def one(x):
+        table, stats = neighbors.build(config, x)
+        return operators.number_density(operators.pairs(config, x, table)), stats.flags
+
+    out = []
+    for k, x in enumerate(np.asarray(positions)):
+        n, flags = one(x)
+        if int(flags):
+            raise ValueError(
+                f"frame {k}: the neighbour search overflowed (flags {int(flags)}); build the "
+                "scene with larger capacities (max_neighbors, row_capacity)"
+            )
+        out.append(np.asarray(n) / config.n0 - 1.0)
+    return np.stack(out)
+
+
+def density_noise(result, config: Config, settle: float = 0.5, frames: int = 100) -> dict:
+    """How much of a tank's interior pressure noise follows the particles' number density.
+
+    Over up to `frames` evenly spaced frames of t >= settle t_end and the interior particles
+    of `hydrostatic_errors`, with each frame's mean removed from both: eps = (n - n0)/n0 and
+    the deviation (p - rho g (h - y)) / (rho g h). density_rms: the RMS of eps;
+    noise_density_corr: their correlation (1: the noise is the density term's answer to the
+    lattice's density); noise_per_density: the least-squares slope, in rho g h per unit eps.
+    """
+    rho = float(result.params["rho"])
+    g = -float(np.asarray(result.params["gravity"])[1])
+    h = result.meta["depth"]
+    fluid = result.kinds == FLUID
+    t = np.asarray(result.times)
+    late = np.flatnonzero(t >= settle * t[-1])
+    late = late[np.unique(np.linspace(0, len(late) - 1, min(frames, len(late))).astype(int))]
+    interior = result.positions[0, fluid, 1] < h - 3 * result.config["l0"]
+    y = result.positions[late][:, fluid, 1][:, interior]
+    p = result.pressures[late][:, fluid][:, interior]
+    deviation = (p - rho * g * (h - y)) / (rho * g * h)
+    if not (np.all(fluid[: config.n_fluid]) and fluid.sum() == config.n_fluid):
+        raise ValueError("the fluid particles must come first, as the scenes order them")
+    eps = number_density_deviation(config, result.positions[late])[:, : config.n_fluid]
+    eps = eps[:, interior]
+    deviation = (deviation - deviation.mean(axis=1, keepdims=True)).ravel()
+    eps = (eps - eps.mean(axis=1, keepdims=True)).ravel()
+    return {
+        "density_rms": float(np.sqrt(np.mean(eps**2))),
+        "noise_density_corr": float(np.corrcoef(deviation, eps)[0, 1]),
+        "noise_per_density": float(np.dot(deviation, eps) / np.dot(eps, eps)),
     }
 
 
