@@ -6,8 +6,10 @@ from __future__ import annotations
 import math
 from importlib import resources
 
+import jax
 import numpy as np
 
+from jaxmps.core import neighbors, operators
 from jaxmps.core.config import FLUID, Config
 
 
@@ -124,10 +126,6 @@ def number_density_deviation(config: Config, positions: np.ndarray) -> np.ndarra
     n_i = sum_j w(r_ij) within re_density l0 (operators.number_density) from a neighbour
     search at the frame's positions. A frame whose neighbours overflow the scene's table is
     refused, not cut."""
-    import jax
-
-    from jaxmps.core import neighbors, operators
-
     @jax.jit
     def one(x):
         table, stats = neighbors.build(config, x)
