@@ -126,6 +126,7 @@ def number_density_deviation(config: Config, positions: np.ndarray) -> np.ndarra
     n_i = sum_j w(r_ij) within re_density l0 (operators.number_density) from a neighbour
     search at the frame's positions. A frame whose neighbours overflow the scene's table is
     refused, not cut."""
+
     @jax.jit
     def one(x):
         table, stats = neighbors.build(config, x)
