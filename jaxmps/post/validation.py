@@ -71,6 +71,23 @@ def dam_break_errors(result) -> dict:
     return out
 
 
+def _tank(result) -> tuple[float, float, float]:
+    """rho, |g| and the water depth h of a tank's result."""
+    g = -float(np.asarray(result.params["gravity"])[1])
+    return float(result.params["rho"]), g, result.meta["depth"]
+
+
+def _interior_deviation(result) -> tuple[np.ndarray, np.ndarray]:
+    """The interior fluid particles (deeper than 3 l0 below the surface at the first frame) as
+    a mask over the fluid, and their (p - rho g (h - y)) / (rho g h) in every frame (F, n)."""
+    rho, g, h = _tank(result)
+    fluid = result.kinds == FLUID
+    y = result.positions[:, fluid, 1]
+    interior = y[0] < h - 3 * result.config["l0"]
+    ref = rho * g * (h - y)
+    return interior, (result.pressures[:, fluid] - ref)[:, interior] / (rho * g * h)
+
+
 def hydrostatic_errors(result, settle: float = 0.5) -> dict:
     """Tank at rest: compare pressure with p = rho g (h - y), averaged over t >= settle t_end.
 
@@ -85,9 +102,7 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
     max_speed: max |u| over all frames / sqrt(g h); late_max_speed: the same over
         t >= settle t_end; escaped: fluid particles outside the tank.
     """
-    rho = float(result.params["rho"])
-    g = -float(np.asarray(result.params["gravity"])[1])
-    h = result.meta["depth"]
+    rho, g, h = _tank(result)
     l0 = result.config["l0"]
     fluid = result.kinds == FLUID
     t = np.asarray(result.times)
@@ -96,12 +111,10 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
     x = result.positions[:, fluid, 0]
     p = result.pressures[:, fluid]
     ref = rho * g * (h - y)
-    y0 = y[0]
-    bottom = np.abs(y0 - 0.5 * l0) < 1e-6 * l0 + 1e-12
-    interior = y0 < h - 3 * l0
+    bottom = np.abs(y[0] - 0.5 * l0) < 1e-6 * l0 + 1e-12
+    interior, deviation = _interior_deviation(result)
     speed = np.linalg.norm(result.velocities[:, fluid], axis=-1)
     inside = (x > 0) & (x < result.meta["tank_width"]) & (y > 0)
-    deviation = (p - ref)[:, interior] / (rho * g * h)
     frame_noise = np.sqrt(np.mean(deviation**2, axis=1))
     worst = 1 + int(np.argmax(frame_noise[1:])) if len(t) > 1 else 0
     return {
@@ -153,19 +166,14 @@ def density_noise(result, config: Config, settle: float = 0.5, frames: int = 100
     noise_density_corr: their correlation (1: the noise is the density term's answer to the
     lattice's density); noise_per_density: the least-squares slope, in rho g h per unit eps.
     """
-    rho = float(result.params["rho"])
-    g = -float(np.asarray(result.params["gravity"])[1])
-    h = result.meta["depth"]
     fluid = result.kinds == FLUID
+    if not (np.all(fluid[: config.n_fluid]) and fluid.sum() == config.n_fluid):
+        raise ValueError("the fluid particles must come first, as the scenes order them")
     t = np.asarray(result.times)
     late = np.flatnonzero(t >= settle * t[-1])
     late = late[np.unique(np.linspace(0, len(late) - 1, min(frames, len(late))).astype(int))]
-    interior = result.positions[0, fluid, 1] < h - 3 * result.config["l0"]
-    y = result.positions[late][:, fluid, 1][:, interior]
-    p = result.pressures[late][:, fluid][:, interior]
-    deviation = (p - rho * g * (h - y)) / (rho * g * h)
-    if not (np.all(fluid[: config.n_fluid]) and fluid.sum() == config.n_fluid):
-        raise ValueError("the fluid particles must come first, as the scenes order them")
+    interior, deviation = _interior_deviation(result)
+    deviation = deviation[late]
     eps = number_density_deviation(config, result.positions[late])[:, : config.n_fluid]
     eps = eps[:, interior]
     deviation = (deviation - deviation.mean(axis=1, keepdims=True)).ravel()
