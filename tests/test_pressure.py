@@ -221,6 +221,68 @@ def test_moment_depth_is_refused_without_the_extrapolated_surface():
         Method(surface_depth="deep", free_surface="extrapolated")
 
 
+def test_surface_weight_grows_across_the_band_below_each_threshold():
+    # w = 0.1: the top row (n ~ 0.68 n0) passes beta by more than w (a Dirichlet row); a
+    # flagged particle w/2 past beta is halfway; unflagged rows and interior stay at 0
+    c, pos, x, pairs, top = _block(surface_blend=0.1)
+    n = np.array(operators.number_density(pairs))
+    assert np.all(n[top] < (c.method.surface_beta - 0.1) * c.n0)
+    inner = np.flatnonzero(~top)[40]
+    n[inner] = (c.method.surface_beta - 0.05) * c.n0
+    flagged = top.copy()
+    flagged[inner] = True
+    s = np.asarray(pressure.surface_weight(c, pairs, jnp.asarray(n), jnp.asarray(flagged)))
+    np.testing.assert_allclose(s[top], 1.0)
+    assert s[inner] == pytest.approx(0.5, rel=1e-9)
+    rest = ~flagged
+    assert np.all(s[rest] == 0.0)
+    # the neighbour-distribution test's margin: a top-row particle lifted to n0 by a
+    # lateral squeeze still passes a = 0.5 by |m|/m_s - a ~ 0.5, more than w
+    c2 = c.replace(surface_asymmetry=0.5)
+    squeezed = np.flatnonzero(top)[8]
+    n[squeezed] = 0.99 * c.n0
+    s2 = np.asarray(pressure.surface_weight(c2, pairs, jnp.asarray(n), jnp.asarray(flagged)))
+    assert s2[squeezed] == 1.0 and s2[inner] == pytest.approx(0.5, rel=1e-9)
+
+
+def test_a_blended_row_goes_continuously_from_its_ppe_row_to_its_dirichlet_value():
+    # zero source, the top row held at 1234.5, one interior particle held towards 0 by
+    # the weight s: s = 0 leaves the harmonic constant; its pressure falls monotonically
+    # with s, to its target as s -> 1, and the system stays symmetric positive definite
+    c, pos, x, pairs, top = _block(compressibility=0.0, surface_blend=0.1)
+    params = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.05).params
+    given = jnp.where(jnp.asarray(top), 1234.5, 0.0)
+    held = np.flatnonzero(~top)[40]
+    values = []
+    for weight in (0.0, 0.25, 0.5, 0.75, 1.0 - 1e-9):
+        blend = jnp.where(jnp.asarray(top), 1.0, 0.0).at[held].set(weight)
+        sysm = pressure.assemble(
+            c,
+            params,
+            pairs,
+            blend >= 1.0,
+            jnp.zeros(c.n_active),
+            dirichlet_value=given,
+            blend=blend,
+        )
+        p, info = pressure.solve(c, sysm, jnp.zeros(c.n_active))
+        assert float(info.residual) < 1e-7
+        values.append(float(p[held]))
+        a = _dense(sysm)
+        np.testing.assert_allclose(a, a.T, rtol=0, atol=1e-12 * np.abs(a).max())
+        assert np.linalg.eigvalsh(a).min() > 0
+    assert values[0] == pytest.approx(1234.5, rel=1e-7)
+    assert np.all(np.diff(values) < 0)
+    assert abs(values[-1]) < 1e-5 * 1234.5
+
+
+def test_surface_blend_is_refused_out_of_range_and_with_the_ghost_surface():
+    with pytest.raises(ValueError, match="surface_blend"):
+        Method(surface_blend=1.0)
+    with pytest.raises(ValueError, match="surface_blend"):
+        Method(surface_blend=0.1, free_surface="ghost")
+
+
 def test_error_compensating_source_acts_only_on_the_density_error():
     # Khayyer & Gotoh (2011): ECS = HS where n^k = n0 and Dn/Dt^k = 0; where the water is
     # compressed and compressing it raises the source, where it is dilated and dilating it

@@ -134,6 +134,14 @@ class Method:
             previous pressure, outward normal n_s = m_s/|m_s|, m_s = -sum_j w_sj r_sj;
             not below 0): the particle surface without its offset of rho |f| l0/2
             (pressure.surface_pressure).
+        surface_blend: 0 (off), or a width w in (0, 1): the edge of the free-surface set
+            enters the PPE continuously. A particle flagged by a margin below w (n* above
+            (beta - w) n0 by the density test, |m| below (a + w) m_s by the
+            neighbour-distribution test) keeps its unknown, held towards its surface value
+            by a penalty that grows from 0 at the threshold to a Dirichlet row at the
+            margin w (pressure.surface_weight), so a particle that crosses a threshold
+            does not switch its pressure in one step; the set of flagged particles is
+            unchanged.
         surface_depth: the depth at which "extrapolated" puts a surface particle below the
             water's surface: "half" (l0/2, a particle of a flat surface row) or "moment"
             (the depth delta at which a continuous support lacks the particle's first
@@ -201,6 +209,7 @@ class Method:
     surface_beta: float = 0.97
     surface_asymmetry: float = 0.0
     surface_count: float = 0.0
+    surface_blend: float = 0.0
     clip_negative_pressure: bool = True
     free_surface: str = "particle"
     surface_depth: str = "half"
@@ -240,6 +249,13 @@ class Method:
             problems.append(
                 f"surface_count must lie in [0, 1) (0: off; Lee et al. 0.85), "
                 f"got {self.surface_count}"
+            )
+        if not 0 <= self.surface_blend < 1:
+            problems.append(f"surface_blend must lie in [0, 1) (0: off), got {self.surface_blend}")
+        if self.surface_blend > 0 and self.free_surface == "ghost":
+            problems.append(
+                "surface_blend holds rows towards a Dirichlet value, which the ghost free "
+                "surface does not have: use another free_surface or surface_blend=0"
             )
         if not self.collision_distance > 0:
             problems.append(
@@ -487,6 +503,7 @@ FLAT_KEYS = (
     "surface_beta",
     "surface_asymmetry",
     "surface_count",
+    "surface_blend",
     "clip_negative_pressure",
     "free_surface",
     "surface_depth",

@@ -143,6 +143,27 @@ def free_surface(config: Config, p: Pairs, n: jnp.ndarray) -> jnp.ndarray:
     return surface.at[:nf].set(surface[:nf] | one_sided)
 
 
+def surface_weight(config: Config, p: Pairs, n: jnp.ndarray, surface: jnp.ndarray) -> jnp.ndarray:
+    """s_i in [0, 1] (n_active,) of Method.surface_blend = w: how far a flagged row of
+    `free_surface` (`surface`) is from its PPE row, s_i = min(1, margin_i / w), with the
+    margin by which it passes its test: beta - n_i/n0 (density test), |m_i|/m_s - a
+    (neighbour-distribution test; the larger of the two where both flag it). s = 0 off the
+    surface set and s = 1 is a Dirichlet row; `assemble` holds a row with 0 < s < 1
+    towards its Dirichlet value by the penalty kappa_i = D_i s_i / (1 - s_i) (D_i its
+    diagonal), a continuous path between the two rows, so that the pressure of a particle
+    that crosses a threshold changes over the steps it takes to cross the band, not in one."""
+    width = config.method.surface_blend
+    margin = config.method.surface_beta - n / config.n0
+    if config.method.surface_asymmetry > 0:
+        nf = config.n_fluid
+        m = operators.sum_along(p, p.w_density[:nf])
+        excess = (
+            jnp.sqrt(operators.dot(m, m)) / config.surface_moment - config.method.surface_asymmetry
+        )
+        margin = margin.at[:nf].max(jnp.where(n[:nf] < config.n0, excess, -1.0))
+    return jnp.where(surface, jnp.clip(margin / width, 0.0, 1.0), 0.0)
+
+
 def ghost_weight(config: Config, p: Pairs, surface: jnp.ndarray) -> jnp.ndarray:
     """a_i (n_active,) of Config.free_surface = "ghost": the weight by which a free-surface
     fluid row couples to p = 0 on the surface l0/2 beyond it; zero on every other row.
@@ -216,6 +237,7 @@ def assemble(
     position: jnp.ndarray | None = None,
     ghost: jnp.ndarray | None = None,
     dirichlet_value: jnp.ndarray | None = None,
+    blend: jnp.ndarray | None = None,
 ) -> PPE:
     """Build the symmetric system for the active particles; `dirichlet` marks the rows
     whose pressure is given: 0, or `dirichlet_value` (n_active,) where it is given
@@ -228,6 +250,9 @@ def assemble(
     `position` (the positions the pairs were computed at) places the unknowns in the
     multigrid cells; it is needed only when Config.multigrid is on. `ghost`: the weights
     a_i of `ghost_weight`, added as c a_i to the diagonal (Config.free_surface = "ghost").
+    `blend`: the weights s_i of `surface_weight` (Method.surface_blend); a row with
+    0 < s_i < 1 keeps its unknown and gains kappa_i (p_i - t_i), kappa_i = D_i s_i/(1 - s_i),
+    t_i its `dirichlet_value` (0 where none is given): a diagonal term, so A stays SPD.
     """
     coef = operators.laplacian_coefficient(config)
     if neumann is None:
@@ -248,6 +273,12 @@ def assemble(
         given = jnp.where(dirichlet, dirichlet_value, 0.0)
         known = jnp.sum(w * fusion.take(given, target), axis=1)
         rhs = jnp.where(dirichlet, given, source + extra + known)
+    if blend is not None:
+        held = (blend > 0) & ~dirichlet
+        kappa = jnp.where(held, diagonal * blend / jnp.where(held, 1.0 - blend, 1.0), 0.0)
+        diagonal = diagonal + kappa
+        if dirichlet_value is not None:
+            rhs = rhs + kappa * dirichlet_value
     # no coupling in a Dirichlet row (the identity: diagonal 1) or to a Dirichlet column
     # (p~_j = 0): the matvec then needs no mask, and the packing keeps fewer columns
     w = jnp.where(dirichlet[:, None] | fusion.take(dirichlet, target), 0.0, w)

@@ -468,6 +468,10 @@ def advance(
             ghost_row = surface[: config.n_active] & ~dirichlet
         else:
             ghost, dirichlet, ghost_row = None, surface, None
+        blend = None
+        if config.method.surface_blend > 0:
+            blend = pressure.surface_weight(config, near_star, n_star, surface)
+            dirichlet = blend >= 1.0
 
     # 5. pressure
     with jax.named_scope("source"):
@@ -490,7 +494,16 @@ def advance(
             surface_value = pressure.surface_pressure(config, near_star, surface, previous)
     with jax.named_scope("assemble"):
         system = pressure.assemble(
-            config, params, pairs_star, dirichlet, source, couplings, x_star, ghost, surface_value
+            config,
+            params,
+            pairs_star,
+            dirichlet,
+            source,
+            couplings,
+            x_star,
+            ghost,
+            surface_value,
+            blend,
         )
     with jax.named_scope("solve"):
         built, solver = _preconditioner(config, system, solver)
