@@ -1,5 +1,6 @@
-"""The enhanced preset: sun with the artificial viscosity, the gradient correction and the
-extrapolated surface. A tank at rest stays quiet where the sun preset's pressure flips."""
+"""The enhanced preset: sun with the artificial viscosity, the gradient correction, the
+extrapolated surface and its surface set. A tank at rest stays quiet where the sun preset's
+pressure flips."""
 
 import numpy as np
 import pytest
@@ -9,11 +10,12 @@ from jaxmps import presets, scenes
 from jaxmps.post import validation
 
 
-def test_enhanced_is_sun_with_its_three_corrections():
+def test_enhanced_is_sun_with_its_corrections():
     e, s = presets.enhanced(), presets.sun()
     assert {k: v for k, v in e.items() if k in s} == s
     assert e["artificial_viscosity"] and not e["av_walls"] and e["av_alpha"] > 0
     assert e["gradient_correction"] and e["free_surface"] == "extrapolated"
+    assert 0 < e["surface_asymmetry"] < 1 and 0 < e["surface_blend"] < 1
 
 
 @pytest.fixture(scope="module")

@@ -7,14 +7,16 @@
 - `sun()`: all four modifications of Sun, Djidjeli, Xing, Cheng & Javed: mixed source
   (velocity divergence plus density deviation at the start of the step), Neumann walls,
   particle shifting and the fine cell link.
-- `enhanced()`: sun with three corrections, one setting for every scene:
+- `enhanced()`: sun with three corrections and a surface set, one setting for every scene:
   a pairwise artificial viscosity on approaching fluid pairs (Monaghan 1992;
   `step.artificial_viscosity`, alpha = 5), which damps the growing lattice modes behind the
   pressure flips of a tank at rest; the gradient correction (Khayyer & Gotoh 2011;
   `operators.corrective_matrix`), whose gradient is exact for a linear pressure on a
-  disordered lattice; and the extrapolated free surface (`pressure.surface_pressure`), which
-  puts on the surface rows the pressure l0/2 inside the water. The measurements behind each:
-  docs/decisions.md.
+  disordered lattice; the extrapolated free surface (`pressure.surface_pressure`), which
+  puts on the surface rows the pressure l0/2 inside the water; and a free-surface set that
+  also flags one-sided supports (the neighbour-distribution test of Khayyer, Gotoh & Shao
+  2009, a = 0.5) and takes in its rows continuously (`surface_blend` = 0.1,
+  `pressure.surface_weight`). The measurements behind each: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -56,7 +58,8 @@ def sun() -> dict:
 
 def enhanced() -> dict:
     """sun, with the artificial viscosity on fluid pairs at alpha = 5, the gradient
-    correction and the extrapolated free surface (see the module docstring)."""
+    correction, the extrapolated free surface, the neighbour-distribution test at a = 0.5
+    and the surface blend at w = 0.1 (see the module docstring)."""
     return dict(
         sun(),
         artificial_viscosity=True,
@@ -64,6 +67,8 @@ def enhanced() -> dict:
         av_alpha=5.0,
         gradient_correction=True,
         free_surface="extrapolated",
+        surface_asymmetry=0.5,
+        surface_blend=0.1,
     )
 
 

@@ -150,8 +150,9 @@ def surface_weight(config: Config, p: Pairs, n: jnp.ndarray, surface: jnp.ndarra
     (neighbour-distribution test; the larger of the two where both flag it). s = 0 off the
     surface set and s = 1 is a Dirichlet row; `assemble` holds a row with 0 < s < 1
     towards its Dirichlet value by the penalty kappa_i = D_i s_i / (1 - s_i) (D_i its
-    diagonal), a continuous path between the two rows, so that the pressure of a particle
-    that crosses a threshold changes over the steps it takes to cross the band, not in one."""
+    diagonal; a Dirichlet condition held by a penalty, Babuska 1973), a continuous path
+    between the two rows, so that the pressure of a particle that crosses a threshold
+    changes over the steps it takes to cross the band, not in one."""
     width = config.method.surface_blend
     margin = config.method.surface_beta - n / config.n0
     if config.method.surface_asymmetry > 0:
