@@ -31,12 +31,13 @@ def rest():
 
 def test_a_tank_at_rest_with_enhanced_is_quieter_than_with_sun(rest):
     sun, enhanced = rest["sun"], rest["enhanced"]
-    # measured: worst frame 0.018 against 0.18 rho g h (sun's field flips), noise 0.014
-    # against 0.057, bottom +0.13 %, the fastest particle in the second half 0.085 against
-    # 0.46 sqrt(g h) (a burst by a side wall at t = 1.31 s)
+    # measured: worst frame 0.016 against 0.18 rho g h (sun's field flips), noise 0.014
+    # against 0.057, bottom +0.02 %, the fastest particle in the second half 0.030 against
+    # 0.46 sqrt(g h); without the surface set (surface_asymmetry = surface_blend = 0) 0.085,
+    # a burst of a surface particle by a side wall at t = 1.31 s
     assert enhanced["worst_frame_noise"] < 0.05  # no flip of the whole field
     assert enhanced["noisy_frames"] == 0
     assert enhanced["interior_noise"] < 0.5 * sun["interior_noise"]
-    assert enhanced["late_max_speed"] < 0.5 * sun["late_max_speed"]
+    assert enhanced["late_max_speed"] < 0.05  # the floor of the tank at rest
     assert abs(enhanced["bottom_pressure_error"]) < 0.01
     assert np.isfinite(sun["worst_frame_noise"])
