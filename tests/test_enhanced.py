@@ -33,8 +33,9 @@ def test_a_tank_at_rest_with_enhanced_is_quieter_than_with_sun(rest):
     sun, enhanced = rest["sun"], rest["enhanced"]
     # measured: worst frame 0.016 against 0.18 rho g h (sun's field flips), noise 0.014
     # against 0.057, bottom +0.02 %, the fastest particle in the second half 0.030 against
-    # 0.46 sqrt(g h); without the surface set (surface_asymmetry = surface_blend = 0) 0.085,
-    # a burst of a surface particle by a side wall at t = 1.31 s
+    # 0.46 sqrt(g h) (0.029-0.036 with the solves stopped at cg_tol 1e-6 to 1e-9); without
+    # the surface set (surface_asymmetry = surface_blend = 0) 0.085, a burst of a surface
+    # particle by a side wall at t = 1.31 s
     assert enhanced["worst_frame_noise"] < 0.05  # no flip of the whole field
     assert enhanced["noisy_frames"] == 0
     assert enhanced["interior_noise"] < 0.5 * sun["interior_noise"]
