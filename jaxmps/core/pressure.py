@@ -110,6 +110,13 @@ def ecs_source(
     return scale * (rate_star + alpha * rate) + beta * scale / params.dt * (n - config.n0)
 
 
+def support_asymmetry(config: Config, p: Pairs) -> jnp.ndarray:
+    """|m_i| [m] (n_fluid,), m_i = sum_j w_ij r_ij over the density support: zero on a full
+    support, m_s l0 on a flat lattice surface (Config.surface_moment)."""
+    m = operators.sum_along(p, p.w_density[: config.n_fluid])
+    return jnp.sqrt(operators.dot(m, m))
+
+
 def free_surface(config: Config, p: Pairs, n: jnp.ndarray) -> jnp.ndarray:
     """The free-surface rows (n_active,) of number densities n (p: the pairs at re_density).
 
@@ -135,8 +142,7 @@ def free_surface(config: Config, p: Pairs, n: jnp.ndarray) -> jnp.ndarray:
         surface = surface.at[:nf].set(surface[:nf] & few)
     if config.method.surface_asymmetry == 0:
         return surface
-    m = operators.sum_along(p, p.w_density[:nf])
-    size = jnp.sqrt(operators.dot(m, m))
+    size = support_asymmetry(config, p)
     one_sided = (size > config.method.surface_asymmetry * config.surface_moment) & (
         n[:nf] < config.n0
     )
@@ -157,10 +163,8 @@ def surface_weight(config: Config, p: Pairs, n: jnp.ndarray, surface: jnp.ndarra
     margin = config.method.surface_beta - n / config.n0
     if config.method.surface_asymmetry > 0:
         nf = config.n_fluid
-        m = operators.sum_along(p, p.w_density[:nf])
-        excess = (
-            jnp.sqrt(operators.dot(m, m)) / config.surface_moment - config.method.surface_asymmetry
-        )
+        size = support_asymmetry(config, p)
+        excess = size / config.surface_moment - config.method.surface_asymmetry
         margin = margin.at[:nf].max(jnp.where(n[:nf] < config.n0, excess, -1.0))
     return jnp.where(surface, jnp.clip(margin / width, 0.0, 1.0), 0.0)
 
