@@ -1,2 +1,6 @@
 """Validation cases and benchmarks of jaxmps, run from the repository root as modules:
 `python -m experiments.validation.<case>`, `python -m experiments.benchmarks.<name>`."""
+
+# The preset of a script that names none: the paper's method, with which the commands
+# recorded in docs/ ran (the library's own default is `jaxmps.core.presets.DEFAULT`).
+REFERENCE_METHOD = "sun"

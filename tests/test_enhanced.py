@@ -18,6 +18,21 @@ def test_enhanced_is_sun_with_its_corrections():
     assert 0 < e["surface_asymmetry"] < 1 and 0 < e["surface_blend"] < 1
 
 
+def test_a_scene_or_case_that_names_no_preset_runs_enhanced():
+    from jaxmps.app import casefile
+
+    for build, l0 in (
+        (scenes.hydrostatic, 0.05),
+        (scenes.dam_break, 0.146 / 4),
+        (scenes.sloshing, 0.05),
+    ):
+        assert build(l0=l0).config == build(l0=l0, method="enhanced").config
+        assert build(l0=l0).config != build(l0=l0, method="sun").config
+    case = casefile.loads_case('scene = "hydrostatic"\nl0 = 0.05\n')
+    assert case.method == "enhanced"
+    assert casefile.case_from_overrides("hydrostatic", {}, l0=0.05).method == "enhanced"
+
+
 @pytest.fixture(scope="module")
 def rest():
     """The 0.4 m x 0.2 m tank at h/20 for 1.5 s with frames every 5 steps, both presets."""

@@ -150,7 +150,7 @@ def test_rollout_reuses_the_table_and_matches_a_fresh_search_every_step(jit_step
     from jaxmps import scenes
     from jaxmps.driver.rollout import run_steps
 
-    s = scenes.dam_break(l0=0.146 / 8)
+    s = scenes.dam_break(l0=0.146 / 8, method="sun")
     c = s.config.replace(row_capacity=24)  # room for the collapse (the scene sizes it at rest)
     n = 60
     final, diag = run_steps(c, s.params, s.state, n)

@@ -17,8 +17,8 @@ def system(jit_step):
 
 
 def classic_system(jit_step, **options):
-    """(config, params, PPE, state) of a collapsing dam break at a/8 after 40 steps."""
-    s = scenes.dam_break(l0=0.146 / 8, **options)
+    """(config, params, PPE, state) of a collapsing dam break at a/8 after 40 steps (sun)."""
+    s = scenes.dam_break(l0=0.146 / 8, **{"method": "sun", **options})
     c, params, state = s.config, s.params, s.state
     for _ in range(40):  # a real, disordered configuration: the column is collapsing
         state, diag = jit_step(c, params, state)

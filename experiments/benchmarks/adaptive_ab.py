@@ -26,7 +26,7 @@ be told apart from the fixed step. The row "fixed, dt/2" halves the fixed step (
 so the source is the same): record_rms_vs_half is each record's RMS difference from that
 refined run, so a step control is judged by how far it moves from the converged record, not
 from the fixed run's own time-step error (which record_rms_vs_fixed of "fixed, dt/2" shows).
-`--method` runs the cases with another preset than the scene's default (sun).
+`--method` runs the cases with another preset than sun (`experiments.REFERENCE_METHOD`).
 Writes results/adaptive_ab[_TAG].{md,csv}.
 """
 
@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 import jaxmps
+from experiments import REFERENCE_METHOD
 from experiments.benchmarks import write_table
 from experiments.validation.dam_break_pressure import impact_metrics
 from jaxmps import scenes
@@ -112,10 +113,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--ratios", nargs="+", type=float, default=[1.0, 2.0, 3.0])
-    ap.add_argument("--method", default=None, choices=sorted(PRESETS), help="scene default: sun")
+    ap.add_argument(
+        "--method", default=None, choices=sorted(PRESETS), help=f"default: {REFERENCE_METHOD}"
+    )
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    preset = {} if args.method is None else dict(method=args.method)
+    preset = dict(method=args.method or REFERENCE_METHOD)
     rows = []
     for case in args.cases:
         fixed = fixed_dt = None

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmps  # noqa: F401
+from experiments import REFERENCE_METHOD
 from experiments.benchmarks import write_table
 from jaxmps import scenes
 from jaxmps.core import neighbors
@@ -48,14 +49,14 @@ def main() -> None:
     rows = []
     rng = np.random.default_rng(0)
     for n in args.resolutions:
-        base = scenes.dam_break(l0=A / n)
+        base = scenes.dam_break(l0=A / n, method=REFERENCE_METHOD)
         c0 = base.config
         x = np.asarray(base.state.position).copy()
         x[: c0.n_fluid] += rng.uniform(-0.15, 0.15, size=(c0.n_fluid, 2)) * c0.l0
         x = jnp.asarray(x)
         result = {}
         for search in ("cell", "fine"):
-            s = scenes.dam_break(l0=A / n, neighbor_search=search)
+            s = scenes.dam_break(l0=A / n, method=REFERENCE_METHOD, neighbor_search=search)
             c = s.config.replace(row_capacity=int(s.config.capacity.row_capacity * 1.3))
             compile_s, run_s = timed(neighbors.build, c, x, repeats=args.repeats)
             table, stats = jax.jit(neighbors.build, static_argnums=0)(c, x)

@@ -27,6 +27,7 @@ import jax
 import numpy as np
 
 import jaxmps
+from experiments import REFERENCE_METHOD
 from experiments.benchmarks import write_table
 from jaxmps import scenes
 from jaxmps.core import batching
@@ -47,7 +48,11 @@ def measure(
     size: str, members: int, steps: int, repeats: int, device_counts: list[int], groups: list
 ) -> list:
     scene = scenes.sloshing(
-        length=1.0, depth=0.5, l0=SPACING[size], motion=jaxmps.Sway(amplitude=0.005, omega=5.3)
+        length=1.0,
+        depth=0.5,
+        l0=SPACING[size],
+        motion=jaxmps.Sway(amplitude=0.005, omega=5.3),
+        method=REFERENCE_METHOD,
     )
     config = scene.config
     batch, _ = ensemble.grid(scene.params, {"motion.amplitude": 0.001 * (2 + np.arange(members))})

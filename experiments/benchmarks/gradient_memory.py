@@ -25,6 +25,8 @@ import subprocess
 import sys
 import time
 
+from experiments import REFERENCE_METHOD
+
 
 def chunk_for(steps: int) -> int:
     k = max(1, round(math.sqrt(steps)))
@@ -42,7 +44,9 @@ def child(args) -> None:
     from jaxmps.core.probes import PressureProbe
 
     caps = json.loads(args.caps)
-    scene = scenes.dam_break(l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)])
+    scene = scenes.dam_break(
+        l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)], method=REFERENCE_METHOD
+    )
     scene.config = scene.config.replace(**caps)
     scale = float(scene.params.rho) * 9.81 * 2 * 0.146
     checkpoint = chunk_for(args.n) if args.ckpt else None
@@ -101,7 +105,9 @@ def main() -> None:
     from jaxmps import scenes
     from jaxmps.core.probes import PressureProbe
 
-    scene = scenes.dam_break(l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)])
+    scene = scenes.dam_break(
+        l0=args.l0, probes=[PressureProbe("p_foot", 0.0, 0.02)], method=REFERENCE_METHOD
+    )
     sized = jaxmps.fit_capacities(scene, max(args.steps))
     caps = dict(
         row_capacity=sized.config.capacity.row_capacity,

@@ -56,7 +56,7 @@ def method(name: str) -> dict:
 
 
 def hydrostatic_case(m: dict, t_end: float, factor: int) -> dict:
-    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, **m)
+    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, method=m)
     dt = float(s.params.dt) / factor
     r = jaxmps.simulate(s, t_end, dt=dt, progress=False, save_every=5 * factor)
     e = validation.hydrostatic_errors(r)
@@ -75,7 +75,7 @@ def hydrostatic_case(m: dict, t_end: float, factor: int) -> dict:
 
 
 def dam_break_case(m: dict) -> dict:
-    s = scenes.dam_break(l0=0.146 / 20, **m)
+    s = scenes.dam_break(l0=0.146 / 20, method=m)
     r = jaxmps.simulate(s, 0.4, progress=False, save_every=1)
     e = validation.dam_break_errors(r)
     x = r.positions[0]

@@ -6,9 +6,9 @@
 For each resolution a/n and source relaxation gamma: the RMS error of Z over the data points,
 raw and after the best time shift |dT| <= 0.3 (the experiment's time origin is uncertain), the
 run time (compile separate), particle count, steps and mean CG iterations. Writes
-experiments/validation/results/dam_break_front[_TAG].{md,csv,png}. The scene's own method is sun:
-gamma 0.1 is
-the sun preset.
+experiments/validation/results/dam_break_front[_TAG].{md,csv,png}. The method is sun
+(`experiments.REFERENCE_METHOD`; another with `--set 'method="enhanced"'`): gamma 0.1 is the sun
+preset.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import argparse
 import os
 
 import jaxmps
+from experiments import REFERENCE_METHOD
 from experiments.validation import RESULTS, scene_options, write_table
 from jaxmps import scenes
 from jaxmps.post import plotting, validation
@@ -33,7 +34,7 @@ def main() -> None:
     ap.add_argument("--set", nargs="*", default=[], help="scene options KEY=VALUE (JSON values)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    options = scene_options(args.set)
+    options = {"method": REFERENCE_METHOD, **scene_options(args.set)}
     rows, curves = [], []
     for gamma in args.gammas:
         for n in args.resolutions:

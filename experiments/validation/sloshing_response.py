@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxmps  # noqa: E402
+from experiments import REFERENCE_METHOD
 from experiments.validation import RESULTS, write_table  # noqa: E402
 from experiments.validation.sloshing_forced import load_csv  # noqa: E402
 from jaxmps import scenes  # noqa: E402
@@ -52,6 +53,7 @@ def main() -> None:
         l0=args.l0,
         motion=jaxmps.Sway(amplitude=args.amplitude, omega=2 * np.pi / 1.3),
         probes=(jaxmps.LevelProbe(name="eta", x=GAUGE),),
+        method=REFERENCE_METHOD,
     )
     batch, _ = ensemble.grid(scene.params, {"motion.omega": 2 * np.pi / periods})
     result = ensemble.ensemble(scene, batch, args.t_end, values={"motion.period": periods})

@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 import jaxmps
+from experiments import REFERENCE_METHOD
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes
 from jaxmps.core.flags import Flag
@@ -41,7 +42,7 @@ L, H = 0.4, 0.2  # the sloshing / rest tank
 
 
 def rest(**kw):
-    kw = {"depth": H, "l0": H / 20, **kw}
+    kw = {"depth": H, "l0": H / 20, "method": REFERENCE_METHOD, **kw}
     return scenes.sloshing(length=L, **kw)
 
 
@@ -53,7 +54,7 @@ def sway(period_factor, amp_over_l, **kw):
         height=3 * H,
         l0=H / 20,
         motion=Sway(amp_over_l * L, w1 / period_factor, 0.0, 2 * math.pi / w1),
-        **kw,
+        **{"method": REFERENCE_METHOD, **kw},
     )
 
 
@@ -81,17 +82,22 @@ def cases(quick: bool):
     out += [
         (
             "Courant 0.5 (limit raised to 0.5)",
-            lambda: scenes.dam_break(l0=0.146 / 10, courant_limit=0.5),
+            lambda: scenes.dam_break(l0=0.146 / 10, courant_limit=0.5, method=REFERENCE_METHOD),
             0.3,
             dict(dt_courant=0.5),
         ),
         (
             "Courant 0.6, default limit 0.2",
-            lambda: scenes.dam_break(l0=0.146 / 10),
+            lambda: scenes.dam_break(l0=0.146 / 10, method=REFERENCE_METHOD),
             0.3,
             dict(dt_courant=0.6),
         ),
-        ("Lobovsky impact, l0 = 0.01", lambda: scenes.dam_break_lobovsky(l0=0.01), 1.08, {}),
+        (
+            "Lobovsky impact, l0 = 0.01",
+            lambda: scenes.dam_break_lobovsky(l0=0.01, method=REFERENCE_METHOD),
+            1.08,
+            {},
+        ),
         ("sway at resonance, A/L = 0.05", lambda: sway(1.0, 0.05), 3.0, {}),
         ("sway at T = 0.5 T1, A/L = 0.05", lambda: sway(0.5, 0.05), 3.0, {}),
         (
@@ -108,6 +114,7 @@ def cases(quick: bool):
                     (L / 2, H),
                     2 * math.pi / natural_frequency(L, H),
                 ),
+                method=REFERENCE_METHOD,
             ),
             3.0,
             {},
@@ -124,7 +131,12 @@ def cases(quick: bool):
         (
             "shallow layer 3 l0, sway",
             lambda: scenes.sloshing(
-                length=L, depth=3 * 0.01, height=0.2, l0=0.01, motion=Sway(0.01, 3.0, 0.0, 1.0)
+                length=L,
+                depth=3 * 0.01,
+                height=0.2,
+                l0=0.01,
+                motion=Sway(0.01, 3.0, 0.0, 1.0),
+                method=REFERENCE_METHOD,
             ),
             2.0,
             {},
@@ -148,7 +160,9 @@ def precision_case(t_end: float) -> tuple[str, str, dict]:
 
     runs = {}
     for dtype in ("float64", "float32"):
-        s = scenes.dam_break(dtype=dtype, probes=[PressureProbe("p", 4 * 0.146, 0.02)])
+        s = scenes.dam_break(
+            method=REFERENCE_METHOD, dtype=dtype, probes=[PressureProbe("p", 4 * 0.146, 0.02)]
+        )
         runs[dtype] = jaxmps.simulate(s, t_end, progress=False, save_every=10)
     z = {k: np.asarray(validation.dam_break_errors(r)["Z"]) for k, r in runs.items()}
     p = {k: r.probes["p"]["value"] / (RHO_G_2A) for k, r in runs.items()}

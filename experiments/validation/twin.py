@@ -33,6 +33,7 @@ import numpy as np
 import optax
 
 import jaxmps
+from experiments import REFERENCE_METHOD
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes
 from jaxmps.app.calibrate import moving_average
@@ -49,7 +50,14 @@ def sway_case():
         PressureProbe("p_left", 0.0, 0.05, radius=0.06),
         PressureProbe("p_right", 0.4, 0.05, radius=0.06),
     ]
-    scene = scenes.sloshing(length=0.4, depth=0.2, l0=0.02, motion=Sway(0.02, 6.0), probes=probes)
+    scene = scenes.sloshing(
+        length=0.4,
+        depth=0.2,
+        l0=0.02,
+        motion=Sway(0.02, 6.0),
+        probes=probes,
+        method=REFERENCE_METHOD,
+    )
     truth = {"motion.amplitude": 0.02, "motion.omega": 6.0}
     start = scene.params.replace(motion=as_motion_arrays(Sway(0.012, 7.8), "float64"))
     bounds = {"motion.amplitude": (0.002, 0.06), "motion.omega": (3.0, 10.0)}
@@ -62,7 +70,7 @@ def shifting_case():
         PressureProbe("p_left", 0.0, 0.03, radius=0.045),
         PressureProbe("p_right", 4 * a, 0.03, radius=0.045),
     ]
-    scene = scenes.dam_break(l0=a / 10, probes=probes)
+    scene = scenes.dam_break(l0=a / 10, probes=probes, method=REFERENCE_METHOD)
     truth = {"shift_coefficient": 0.01}
     start = scene.params.replace(shift_coefficient=np.asarray(0.015))
     bounds = {"shift_coefficient": (0.001, 0.05)}

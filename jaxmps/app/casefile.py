@@ -1,6 +1,6 @@
 """Case files: a scene described in TOML, read with `tomllib` and written back.
 
-    method = "sun"               # a preset of jaxmps.core.presets
+    method = "enhanced"          # a preset of jaxmps.core.presets (default: enhanced)
     l0 = 0.0073                  # particle spacing [m] (default: the scene's)
     dt = 1e-4                    # time step [s] (default: Courant / viscous limit)
     t_end = 0.3                  # simulated time [s] (default: per scene)
@@ -52,7 +52,7 @@ import tomli_w
 from jaxmps import scenes
 from jaxmps.core.config import FLAT_KEYS, is_real
 from jaxmps.core.config import default as config_default
-from jaxmps.core.presets import PARAM_KEYS, PRESETS
+from jaxmps.core.presets import DEFAULT, PARAM_KEYS, PRESETS
 
 # Config fields a user may set (the rest are sizes and topology that the scene decides)
 CONFIG_KEYS = {
@@ -159,7 +159,7 @@ class Case:
     """
 
     scene: str
-    method: str = "sun"
+    method: str = DEFAULT
     l0: float | None = None
     dt: float | None = None
     t_end: float | None = None
@@ -221,7 +221,7 @@ def parse_case(data: dict, base_dir: str = ".") -> Case:
     name = value
     if name not in scenes.SCENES:
         raise CaseError(f"unknown scene {name!r}; allowed: {_choices(scenes.SCENES)}")
-    method = data.get("method", "sun")
+    method = data.get("method", DEFAULT)
     if method not in PRESETS:
         raise CaseError(f"unknown method {method!r}; allowed: {_choices(PRESETS)}")
     top = {}
@@ -466,7 +466,7 @@ def case_from_overrides(
     scene_name: str,
     overrides: dict,
     *,
-    method: str = "sun",
+    method: str = DEFAULT,
     l0: float | None = None,
     dt: float | None = None,
     t_end: float | None = None,

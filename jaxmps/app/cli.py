@@ -22,7 +22,7 @@ import jax
 from jaxmps import scenes
 from jaxmps.app import casefile, sweep
 from jaxmps.app.casefile import CONFIG_KEYS, CaseError
-from jaxmps.core.presets import PARAM_KEYS, PRESETS
+from jaxmps.core.presets import DEFAULT, PARAM_KEYS, PRESETS
 
 INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT)
 
@@ -107,7 +107,7 @@ def case_for_args(args: argparse.Namespace) -> tuple[casefile.Case, str]:
             case = casefile.case_from_overrides(
                 args.scene,
                 overrides,
-                method=args.method or "sun",
+                method=args.method or DEFAULT,
                 l0=args.l0,
                 dt=args.dt,
                 t_end=args.t_end,
@@ -441,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         help="a scene (" + ", ".join(sorted(scenes.SCENES)) + ") or a case file CASE.toml",
     )
-    p.add_argument("--method", choices=sorted(PRESETS), default=None, help="preset (sun)")
+    p.add_argument("--method", choices=sorted(PRESETS), default=None, help=f"preset ({DEFAULT})")
     p.add_argument("--l0", type=float, default=None, help="particle spacing [m]")
     p.add_argument("--t-end", type=float, default=None, help="simulated time [s]")
     p.add_argument(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from jaxmps.core import presets
 from jaxmps.scenes._build import (
     Entry,
     Scene,
@@ -29,14 +30,14 @@ def dam_break(
     gravity: float = 9.81,
     rho: float = 1000.0,
     nu: float = 1.0e-6,
-    method: str | dict = "sun",
+    method: str | dict = presets.DEFAULT,
     **options,
 ) -> Scene:
     """Water column `width` x `height` against the left wall of an open tank.
 
     Default: Martin & Moyce's n^2 = 2 column (a x 2a) in a tank 4a wide and 4a high with
-    a = 0.146 m, l0 = a/20. `method` is a preset of `jaxmps.core.presets` ("sun", the default, or
-    "classic") or a dict of its keys; `options` override single keys: Config fields
+    a = 0.146 m, l0 = a/20. `method` is a preset of `jaxmps.core.presets` ("enhanced", the default,
+    "sun" or "classic") or a dict of its keys; `options` override single keys: Config fields
     (re_density, collision, surface_beta, ...) or the parameters gamma and shift_coefficient.
     dt defaults to courant_limit l0 / (2 sqrt(g height)), the
     Ritter front speed. Raises ValueError for impossible geometry.
@@ -104,7 +105,7 @@ def dam_break_obstacle(
     gravity: float = 9.81,
     rho: float = 1000.0,
     nu: float = 1.0e-6,
-    method: str | dict = "sun",
+    method: str | dict = presets.DEFAULT,
     **options,
 ) -> Scene:
     """Dam break onto a block on the floor (Koshizuka & Oka 1996; Sun et al. Fig. 1).
@@ -136,7 +137,9 @@ def dam_break_obstacle(
 
 
 @checked_numbers
-def dam_break_lobovsky(l0: float = 0.01, *, method: str | dict = "sun", **options) -> Scene:
+def dam_break_lobovsky(
+    l0: float = 0.01, *, method: str | dict = presets.DEFAULT, **options
+) -> Scene:
     """Lobovsky et al. (2014) dam break, H = 0.3 m: tank 1.61 m long (walls 0.6 m high),
     column 0.6 x 0.3 m. Probes: pressure on the downstream wall at y = 3, 15, 30, 80 mm
     (sensors 1-4, radius 2 l0) and water levels H1-H3 at x = 0.300, 0.865, 1.114 m."""
@@ -152,7 +155,7 @@ def dam_break_lobovsky(l0: float = 0.01, *, method: str | dict = "sun", **option
 
 
 @checked_numbers
-def dam_break_zhou(l0: float = 0.02, *, method: str | dict = "sun", **options) -> Scene:
+def dam_break_zhou(l0: float = 0.02, *, method: str | dict = presets.DEFAULT, **options) -> Scene:
     """Zhou, De Kat & Buchner (1999) dam break: tank 3.22 m long (walls 1.2 m high), column
     1.2 x 0.6 m. Probes: pressure P2 on the far wall at y = 0.16 m (radius 0.045 m, the
     sensor's size) and levels H1, H2 at x = 2.725 m and 2.228 m from the column's back wall."""

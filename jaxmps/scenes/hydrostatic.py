@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from jaxmps.core import presets
 from jaxmps.scenes._build import (
     Entry,
     Scene,
@@ -26,7 +27,7 @@ def hydrostatic(
     gravity: float = 9.81,
     rho: float = 1000.0,
     nu: float = 1.0e-6,
-    method: str | dict = "sun",
+    method: str | dict = presets.DEFAULT,
     **options,
 ) -> Scene:
     """A tank `width` wide filled to `depth`, at rest (default 0.4 m x 0.2 m, l0 = depth/20).

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from jaxmps.core import presets
 from jaxmps.scenes._build import (
     Entry,
     Scene,
@@ -52,7 +53,7 @@ def sloshing(
     gravity: float = 9.81,
     rho: float = 1000.0,
     nu: float = 1.0e-6,
-    method: str | dict = "sun",
+    method: str | dict = presets.DEFAULT,
     **options,
 ) -> Scene:
     """A tank `length` long filled to `depth`, walls `height` high (default 2 depth), moved by
