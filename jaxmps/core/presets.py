@@ -43,7 +43,9 @@ def classic() -> dict:
 
 
 def sun() -> dict:
-    """All four modifications (see the module docstring; docs/validation.md, ablation)."""
+    """All four modifications (see the module docstring; docs/validation.md, ablation). A
+    tank at rest grows a lattice mode under it and its pressure flips in bursts
+    (docs/decisions.md, "The growing mode of a tank at rest"); `enhanced` is the default."""
     return dict(
         source="mixed",
         gamma=0.1,
