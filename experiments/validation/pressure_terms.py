@@ -6,7 +6,8 @@ right-hand side alone, at the steps before the field flips.
         [--set clip_negative_pressure=false ...]
 
 The mixed source (Sun et al.) is b = -rho/dt <div u*> + gamma rho/dt_ref^2 (n - n0)/n0, and the
-Neumann walls add their constants; the PPE is linear in b, so p = p_div + p_density + p_wall.
+Neumann walls add their constants (p_wall carries them, and the extrapolated surface's
+values where the method has them); the PPE is linear in b, so p = p_div + p_density + p_wall.
 The script rolls the 0.4 m x h = 0.2 m tank forward step by step (the rollout's carried
 neighbour table and solver), and when the mean interior deviation from rho g (h - y) exceeds
 --threshold rho g h it solves, for the eight steps before, the system with each part alone.
@@ -43,9 +44,9 @@ def capture(config, params, state, search, solver):
         got["source"] = (divergence, n_ref)
         return originals[0](config_, params_, divergence, n_ref)
 
-    def spy_assemble(config_, params_, p, dirichlet, source, neumann=None, position=None):
-        got["system"] = (p, dirichlet, neumann, position)
-        return originals[1](config_, params_, p, dirichlet, source, neumann, position)
+    def spy_assemble(config_, params_, p, dirichlet, source, neumann=None, position=None, *rest):
+        got["system"] = (p, dirichlet, neumann, position, rest)
+        return originals[1](config_, params_, p, dirichlet, source, neumann, position, *rest)
 
     pressure.mixed_source, pressure.assemble = spy_source, spy_assemble
     try:
@@ -59,7 +60,7 @@ def capture(config, params, state, search, solver):
 def parts(config, params, state, search, solver, interior):
     """Interior means of p_total, p_div, p_density, p_wall (over rho g h units left to the
     caller) and the count of negative unclipped pressures."""
-    (p, dirichlet, neumann, position), (divergence, n_ref) = capture(
+    (p, dirichlet, neumann, position, rest), (divergence, n_ref) = capture(
         config, params, state, search, solver
     )
     zero = jnp.zeros(config.n_active, position.dtype)
@@ -68,18 +69,24 @@ def parts(config, params, state, search, solver, interior):
     b_density = pressure.mixed_source(config, params, jnp.zeros_like(divergence), n_ref)
     nf = config.n_fluid
 
-    def solve(source, walls):
-        system = pressure.assemble(config, params, p, dirichlet, source, walls, position)
+    # rest: (ghost, surface values, blend); the surface values are known, as the walls are
+    ghost, surface_value, blend = (*rest, None, None, None)[:3]
+    no_surface = None if surface_value is None else jnp.zeros_like(surface_value)
+
+    def solve(source, walls, values=no_surface):
+        system = pressure.assemble(
+            config, params, p, dirichlet, source, walls, position, ghost, values, blend
+        )
         return pressure.solve(config, system, zero)[0]
 
-    p_all = solve(b_div + b_density, neumann)
+    p_all = solve(b_div + b_density, neumann, surface_value)
     mean = lambda q: jnp.sum(jnp.where(interior, q[:nf], 0.0)) / jnp.sum(interior)  # noqa: E731
     return jnp.stack(
         [
             mean(p_all),
             mean(solve(b_div, no_walls)),
             mean(solve(b_density, no_walls)),
-            mean(solve(zero, neumann)),
+            mean(solve(zero, neumann, surface_value)),
             jnp.sum(p_all[:nf] < 0).astype(p_all.dtype),
         ]
     )
