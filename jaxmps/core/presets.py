@@ -75,8 +75,8 @@ def enhanced() -> dict:
 
 
 PRESETS = {"classic": classic, "sun": sun, "enhanced": enhanced}
-# the preset of a scene, case file or command that names none: the one that meets the
-# floors of a tank at rest (docs/decisions.md, "enhanced is the default preset")
+# the preset of a scene, case file or command that names none: the one whose tank at rest
+# stays quiet (docs/decisions.md, "Enhanced is the default preset")
 DEFAULT = "enhanced"
 PARAM_KEYS = ("gamma", "shift_coefficient", "av_alpha")
 
