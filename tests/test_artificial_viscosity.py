@@ -99,7 +99,7 @@ def test_reconstruction_runs_in_a_tank_with_walls(jit_step):
     from jaxmps import scenes
 
     s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.01, method="enhanced",
-                           av_reconstruction=True)  # fmt: skip
+                           av_reconstruction=True, settle=0)  # fmt: skip
     state = s.state
     for _ in range(5):
         state, diag = jit_step(s.config, s.params, state)

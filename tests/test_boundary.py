@@ -14,7 +14,7 @@ from jaxmps.core.step import _divergence_velocity
 
 
 def test_wall_topology_owners_and_normals():
-    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02)
+    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, settle=0)
     c = s.config
     x = np.asarray(s.state.position)
     wall, dummy = x[c.n_fluid : c.n_active], x[c.n_active :]
@@ -34,7 +34,7 @@ def test_wall_topology_owners_and_normals():
 
 
 def test_dummy_pressure_follows_hydrostatic_balance():
-    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, wall_condition="neumann")
+    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, wall_condition="neumann", settle=0)
     c = s.config
     x = s.state.position
     q = 1000 * 9.81 * (0.1 - x[: c.n_active, 1])  # hydrostatic field on fluid and walls
@@ -87,7 +87,7 @@ def test_neumann_wall_pressure_at_rest_is_hydrostatic():
 
 
 def _lattice_at_rest(**options):
-    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.01, **options)
+    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.01, **options, settle=0)
     c, x = s.config, s.state.position
     table, _ = neighbors.build(c, x)
     return s, c, x, table

@@ -127,7 +127,7 @@ def test_calibration_refuses_unknown_probe_and_bad_bounds():
 
 
 def test_vmap_over_two_parameter_sets_equals_two_runs():
-    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02)
+    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, settle=0)
     gammas = jnp.array([0.1, 0.3])
 
     def final_pressure(gamma):

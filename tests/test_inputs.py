@@ -18,7 +18,7 @@ from jaxmps.driver import io
 
 @pytest.fixture(scope="module")
 def tank():
-    return scenes.hydrostatic(l0=0.05)
+    return scenes.hydrostatic(l0=0.05, settle=0)
 
 
 @pytest.mark.parametrize(
@@ -185,7 +185,7 @@ def test_a_case_file_that_is_not_utf8_is_named(tmp_path):
 @pytest.mark.parametrize("name", ["a/b", "p$1", ""])
 def test_probe_names_that_the_file_or_the_plots_cannot_carry_are_refused(name):
     with pytest.raises(ValueError, match="probe"):
-        scenes.hydrostatic(l0=0.05, probes=[PressureProbe(name, 0.2, 0.02)])
+        scenes.hydrostatic(l0=0.05, probes=[PressureProbe(name, 0.2, 0.02)], settle=0)
 
 
 @pytest.mark.parametrize(
@@ -200,7 +200,7 @@ def test_probe_names_that_the_file_or_the_plots_cannot_carry_are_refused(name):
     ],
 )
 def test_calibrate_refuses_bad_records_and_keys_before_simulating(target, fit, words):
-    gauge = scenes.hydrostatic(l0=0.05, probes=[PressureProbe("p", 0.2, 0.02)])
+    gauge = scenes.hydrostatic(l0=0.05, probes=[PressureProbe("p", 0.2, 0.02)], settle=0)
     with pytest.raises(ValueError, match=words):
         jaxmps.calibrate(gauge, target, fit, steps=1)
 

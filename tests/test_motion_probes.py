@@ -43,7 +43,7 @@ def test_pitch_forces_match_rotating_frame_formula():
 
 
 def test_zero_pitch_equals_the_static_tank_exactly():
-    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02)
+    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, settle=0)
     moving = s.params.replace(motion=jaxmps.core.state.as_motion_arrays(Pitch(0.0, 2.0), "float64"))
     a, _ = jaxmps.rollout(s, 15)
     b, _ = jaxmps.rollout(s, 15, params=moving)
@@ -63,7 +63,7 @@ def test_sampled_motion_interpolates_and_is_differentiable():
 @pytest.fixture(scope="module")
 def probed_tank():
     probes = [PressureProbe("deep", 0.1, 0.05), LevelProbe("level", 0.1), LevelProbe("wall", 0.0)]
-    s = scenes.hydrostatic(width=0.2, depth=0.2, l0=0.01, probes=probes, method="classic")
+    s = scenes.hydrostatic(width=0.2, depth=0.2, l0=0.01, probes=probes, method="classic", settle=0)
     return s, jaxmps.simulate(s, 0.3, progress=False)
 
 
@@ -82,7 +82,7 @@ def test_level_probe_reads_the_depth_within_l0(probed_tank):
 
 
 def test_probe_history_is_written_to_hdf5(tmp_path):
-    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, probes=[LevelProbe("h", 0.05)])
+    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, probes=[LevelProbe("h", 0.05)], settle=0)
     jaxmps.simulate(s, 0.02, progress=False, save_every=4, out=tmp_path)
     back = jaxmps.driver.io.load(tmp_path / "result.h5")
     assert len(back.probes["h"]["time"]) == len(back.diagnostics["time"])
@@ -90,7 +90,9 @@ def test_probe_history_is_written_to_hdf5(tmp_path):
 
 
 def test_dry_pressure_probe_reads_zero():
-    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, probes=[PressureProbe("air", 0.1, 0.15)])
+    s = scenes.hydrostatic(
+        width=0.2, depth=0.1, l0=0.02, probes=[PressureProbe("air", 0.1, 0.15)], settle=0
+    )
     _, d = jaxmps.rollout(s, 3)
     assert np.all(np.asarray(d.probes) == 0)
 
@@ -101,7 +103,7 @@ def test_dry_pressure_probe_reads_zero():
 )
 def test_probe_outside_the_tank_is_refused(probe, message):
     with pytest.raises(ValueError, match=message):
-        scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, probes=[probe])
+        scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, probes=[probe], settle=0)
 
 
 def test_sloshing_surface_moves_the_right_way():

@@ -49,7 +49,7 @@ def test_dam_break_lattice_matches_brute_force():
 
 def test_interior_lattice_count():
     # an interior fluid particle of the lattice has exactly the closed-form count
-    s = scenes.hydrostatic(width=0.4, depth=0.4, l0=0.02)
+    s = scenes.hydrostatic(width=0.4, depth=0.4, l0=0.02, settle=0)
     c = s.config
     table, _ = build(c, s.state.position)
     from jaxmps.core.kernels import lattice_neighbor_count

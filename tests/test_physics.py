@@ -18,7 +18,9 @@ def dam_break_f64():
 def at_rest():
     out = {}
     for method in ("classic", "sun"):
-        s = scenes.hydrostatic(width=0.2, depth=0.2, l0=0.01, method=method)
+        # from the lattice: sun's growing lattice mode reaches 0.26 sqrt(g h) in 0.5 s from
+        # it and 0.34 from the settled start (docs/decisions.md, "The growing mode ...")
+        s = scenes.hydrostatic(width=0.2, depth=0.2, l0=0.01, method=method, settle=0)
         r = jaxmps.simulate(s, 0.5, progress=False)
         out[method] = (r, validation.hydrostatic_errors(r))
     return out

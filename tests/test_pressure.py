@@ -161,7 +161,7 @@ def _lattice(x, l0, **overrides):
 def test_given_dirichlet_values_hold_and_a_constant_is_harmonic():
     # zero source, the top row held at p = c: the solution is p = c everywhere
     c, pos, _, pairs, top = _block(compressibility=0.0)
-    params = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.05).params
+    params = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.05, settle=0).params
     given = jnp.where(jnp.asarray(top), 1234.5, 0.0)
     sysm = pressure.assemble(
         c, params, pairs, jnp.asarray(top), jnp.zeros(c.n_active), dirichlet_value=given
@@ -250,7 +250,7 @@ def test_a_blended_row_goes_continuously_from_its_ppe_row_to_its_dirichlet_value
     # the weight s: s = 0 leaves the harmonic constant; its pressure falls monotonically
     # with s, to its target as s -> 1, and the system stays symmetric positive definite
     c, pos, x, pairs, top = _block(compressibility=0.0, surface_blend=0.1)
-    params = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.05).params
+    params = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.05, settle=0).params
     given = jnp.where(jnp.asarray(top), 1234.5, 0.0)
     held = np.flatnonzero(~top)[40]
     values = []
@@ -287,7 +287,7 @@ def test_error_compensating_source_acts_only_on_the_density_error():
     # Khayyer & Gotoh (2011): ECS = HS where n^k = n0 and Dn/Dt^k = 0; where the water is
     # compressed and compressing it raises the source, where it is dilated and dilating it
     # lowers it, and a particle recovering (compressed, expanding) gets less than either term
-    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, source="ecs")
+    s = scenes.hydrostatic(width=0.2, depth=0.1, l0=0.02, source="ecs", settle=0)
     c, params = s.config, s.params
     n0, scale = c.n0, params.rho / (c.n0 * params.dt)
     rate_star = jnp.asarray([0.3, 0.3, 0.3, 0.3]) * n0

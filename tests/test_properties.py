@@ -70,7 +70,7 @@ def test_scene_builders_refuse_by_name_or_build_a_finite_scene(builder, key, val
 
 @pytest.fixture(scope="module")
 def tank():
-    return scenes.hydrostatic(width=0.2, depth=0.1, l0=0.025)
+    return scenes.hydrostatic(width=0.2, depth=0.1, l0=0.025, settle=0)
 
 
 RUN_VALUES = {

@@ -100,13 +100,13 @@ def test_float32_scene_default_time_step_passes_its_own_courant_check(per_column
 
 
 def test_time_step_past_viscous_limit_is_refused():
-    s = scenes.hydrostatic(l0=0.02, nu=1.0)
+    s = scenes.hydrostatic(l0=0.02, nu=1.0, settle=0)
     with pytest.raises(ValueError, match="viscosity"):
         jaxmps.simulate(s, 0.1, dt=1e-3, progress=False)
 
 
 def test_hdf5_round_trip(tmp_path):
-    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02)
+    s = scenes.hydrostatic(width=0.1, depth=0.1, l0=0.02, settle=0)
     r = jaxmps.simulate(s, 0.02, progress=False, save_every=4, out=tmp_path)
     back = io.load(tmp_path / "result.h5")
     np.testing.assert_array_equal(back.positions, r.positions)

@@ -26,7 +26,9 @@ def compiled_scopes(scene) -> set[str]:
 
 
 def test_fixed_classic_tank_compiles_no_optional_physics():
-    scopes = compiled_scopes(scenes.hydrostatic(l0=0.05, method="classic", collision=False))
+    scopes = compiled_scopes(
+        scenes.hydrostatic(l0=0.05, method="classic", collision=False, settle=0)
+    )
     assert not scopes & (OPTIONAL | {"collision"}), scopes
 
 

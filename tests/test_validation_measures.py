@@ -13,7 +13,7 @@ RHO, G, DEPTH, L0 = 1000.0, 9.81, 0.2, 0.02
 
 @pytest.fixture(scope="module")
 def tank():
-    return scenes.hydrostatic(width=0.4, depth=DEPTH, l0=L0, method="enhanced")
+    return scenes.hydrostatic(width=0.4, depth=DEPTH, l0=L0, method="enhanced", settle=0)
 
 
 def _interior(x):

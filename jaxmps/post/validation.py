@@ -111,7 +111,7 @@ def hydrostatic_errors(result, settle: float = 0.5) -> dict:
     x = result.positions[:, fluid, 0]
     p = result.pressures[:, fluid]
     ref = rho * g * (h - y)
-    bottom = np.abs(y[0] - 0.5 * l0) < 1e-6 * l0 + 1e-12
+    bottom = y[0] < l0  # the lowest row: l0/2 above the floor on the lattice, settled or not
     interior, deviation = _interior_deviation(result)
     speed = np.linalg.norm(result.velocities[:, fluid], axis=-1)
     inside = (x > 0) & (x < result.meta["tank_width"]) & (y > 0)

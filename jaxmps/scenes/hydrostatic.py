@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from jaxmps.core import presets
+from jaxmps.driver.settle import check_steps, settled
 from jaxmps.scenes._build import (
     Entry,
     Scene,
@@ -14,6 +15,8 @@ from jaxmps.scenes._build import (
     require,
     tank_scene,
 )
+
+SETTLE_STEPS = 200  # relaxation steps to the rest state (docs/decisions.md, "A tank at rest ...")
 
 
 @checked_numbers
@@ -28,6 +31,7 @@ def hydrostatic(
     rho: float = 1000.0,
     nu: float = 1.0e-6,
     method: str | dict = presets.DEFAULT,
+    settle: int = SETTLE_STEPS,
     **options,
 ) -> Scene:
     """A tank `width` wide filled to `depth`, at rest (default 0.4 m x 0.2 m, l0 = depth/20).
@@ -35,7 +39,12 @@ def hydrostatic(
     The walls rise to `tank_height` (default 1.5 depth). dt defaults to
     courant_limit l0 / (2 sqrt(g depth)), as for a dam break of the same depth. `method` and
     `options` as for `dam_break`.
+
+    The water starts at the scheme's own rest state: `settle` relaxation steps from the
+    lattice (`driver.settle`), after which a step leaves it at rest; settle = 0 starts from
+    the lattice, whose first step lies a tenth of rho g h below hydrostatic.
     """
+    settle = check_steps(settle)
     require(width > 0, f"tank width must be > 0, got {width}")
     require(depth > 0, f"water depth must be > 0, got {depth}")
     if l0 is None:
@@ -54,7 +63,7 @@ def hydrostatic(
     nx = cells_across(width, l0, "tank width")
     ny = cells_across(depth, l0, "water depth")
     ty = cells_across(tank_height, l0, "tank height")
-    return tank_scene(
+    scene = tank_scene(
         "hydrostatic",
         fluid_block(0.0, 0.0, nx, ny, l0),
         (nx, ty),
@@ -66,6 +75,9 @@ def hydrostatic(
         dt=dt,
         physics=dict(gravity=(0.0, -gravity), rho=rho, nu=nu),
     )
+    scene.state = settled(scene.config, scene.params, scene.state, settle)
+    scene.meta["settle"] = settle
+    return scene
 
 
 def validate(result) -> dict:
