@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 import jaxmps
-from experiments import REFERENCE_METHOD
+from experiments import LATTICE_START, REFERENCE_METHOD
 from experiments.benchmarks import write_table
 from experiments.validation.dam_break_pressure import impact_metrics
 from jaxmps import scenes
@@ -53,7 +53,7 @@ def _dam_break(**options):
 
 
 def _rest(**options):
-    return scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, **options), 1.0
+    return scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, **(LATTICE_START | options)), 1.0
 
 
 def _sloshing(**options):

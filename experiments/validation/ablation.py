@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxmps  # noqa: E402
+from experiments import LATTICE_START
 from experiments.validation import RESULTS, write_table
 from jaxmps import scenes  # noqa: E402
 from jaxmps.core import presets  # noqa: E402
@@ -56,7 +57,7 @@ def method(name: str) -> dict:
 
 
 def hydrostatic_case(m: dict, t_end: float, factor: int) -> dict:
-    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, method=m)
+    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.01, method=m, **LATTICE_START)
     dt = float(s.params.dt) / factor
     r = jaxmps.simulate(s, t_end, dt=dt, progress=False, save_every=5 * factor)
     e = validation.hydrostatic_errors(r)

@@ -34,6 +34,7 @@ import matplotlib
 import numpy as np
 
 import jaxmps
+from experiments import LATTICE_START
 from experiments.validation import RESULTS, write_table
 from experiments.validation.sloshing_free import fit_damped_sine
 from jaxmps import scenes
@@ -55,7 +56,7 @@ def dam_break(method, n):
 
 
 def hydrostatic(method, n):
-    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.2 / n, method=method)
+    s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.2 / n, method=method, **LATTICE_START)
     r = jaxmps.simulate(s, 1.0, progress=False)
     e = validation.hydrostatic_errors(r)
     return s, r, abs(e["bottom_pressure_error"]), dict(noise=e["interior_noise"])

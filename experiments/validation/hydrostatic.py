@@ -23,11 +23,11 @@ slope of the pressure noise against it (jaxmps.post.validation.density_noise).
 (scaled with the resolution; 0 writes every step), `--gammas` the source relaxation (`none`
 keeps the preset's). Each of `--variants` (JSON dicts of scene options, e.g. '{"search_lead":
 0}') runs every resolution and gamma (a variant's own "gamma" wins). `--method` is the preset:
-classic by default (the scene's own default is sun). Writes
-experiments/validation/results/hydrostatic[_TAG].{md,csv}.
+classic by default (the scene's own default is enhanced). The tank starts at the scheme's rest
+state, as the scene does (`scenes.hydrostatic`, `settle`); `--variants '{"settle": 0}'` starts
+it on the lattice. Writes experiments/validation/results/hydrostatic[_TAG].{md,csv}.
 
-The floors of a tank at rest, sun preset: `--method sun --gammas none --resolutions 20 40 60
---t-end 10 --save-every 0 2.5 10` (h/40: frames every 1, 5 and 20 steps).
+The floors of a tank at rest with a frame at every step, streamed: `tank_every_step`.
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 
 import jaxmps
+from experiments import LATTICE_START
 from experiments.validation import write_table
 from jaxmps import scenes
 from jaxmps.post import validation
@@ -33,7 +34,7 @@ def run(
     if kind == "dam break":
         s = scenes.dam_break(l0=0.146 / n, **options)
     else:
-        s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.2 / n, **options)
+        s = scenes.hydrostatic(width=0.4, depth=0.2, l0=0.2 / n, **(LATTICE_START | options))
     r = jaxmps.simulate(s, t_end, save_every=max(1, n // 4), progress=False)
     sm = r.summary
     row = dict(

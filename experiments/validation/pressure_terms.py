@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmps  # noqa: F401  (float64)
-from experiments import REFERENCE_METHOD
+from experiments import LATTICE_START, REFERENCE_METHOD
 from experiments.validation import write_table
 from jaxmps import scenes
 from jaxmps.core import pressure
@@ -108,7 +108,7 @@ def main() -> None:
     ap.add_argument("--set", nargs="*", default=[], help="scene options KEY=VALUE")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    options = {"method": REFERENCE_METHOD}
+    options = {"method": REFERENCE_METHOD, **LATTICE_START}
     options |= {k: _value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     depth = 0.2
     s = scenes.hydrostatic(width=0.4, depth=depth, l0=depth / args.per_depth, **options)

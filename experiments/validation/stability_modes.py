@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmps  # noqa: F401  (float64)
-from experiments import REFERENCE_METHOD
+from experiments import LATTICE_START, REFERENCE_METHOD
 from experiments.validation import scene_options, write_table
 from jaxmps import scenes
 from jaxmps.core import operators
@@ -117,7 +117,7 @@ def main() -> None:
     ap.add_argument("--set", nargs="*", default=[], help="scene options KEY=VALUE (JSON values)")
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
-    options = {"method": REFERENCE_METHOD, **scene_options(args.set)}
+    options = {"method": REFERENCE_METHOD, **LATTICE_START, **scene_options(args.set)}
     depth = 0.15
     s = scenes.hydrostatic(width=0.3, depth=depth, l0=depth / args.per_depth, **options)
     c, params = s.config, s.params
