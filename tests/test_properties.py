@@ -113,8 +113,9 @@ def test_rollout_refuses_a_bad_step_count_or_runs(tank, n):
 @given(key=st.sampled_from(NUMERIC_KEYS), value=WILD.map(str))
 def test_cli_set_values_are_refused_with_a_message_or_build_the_scene(key, value):
     """Up to the run: what `jaxmps run SCENE --set KEY=VALUE` parses and builds (the run
-    itself is the same `simulate` as above)."""
-    args = cli.build_parser().parse_args(["run", "hydrostatic", "--set", f"{key}={value}"])
+    itself is the same `simulate` as above; the tank on its lattice, settle=0)."""
+    argv = ["run", "hydrostatic", "--set", f"{key}={value}", "--set", "settle=0"]
+    args = cli.build_parser().parse_args(argv)
     try:
         case, _ = cli.case_for_args(args)
         scene = casefile.build_scene(case)

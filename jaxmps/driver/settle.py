@@ -4,7 +4,7 @@ A lattice of fluid particles is not at rest in the discrete equations: the suppo
 second row is cut by the surface (n_i < n0 there), and the compressibility term of the PPE
 wants the fluid compressed by p/K. The first step from the lattice answers both, and its
 pressure field lies a tenth of rho g h below hydrostatic for that one step
-(docs/decisions.md, "The first step from the lattice").
+(docs/decisions.md, "A tank at rest starts from the scheme's own rest state").
 
 `rest_state` removes that transient at its root: it repeats the first step from rest,
 
@@ -12,9 +12,12 @@ pressure field lies a tenth of rho g h below hydrostatic for that one step
 
 i.e. each step of the scheme started again at rest and at the same time. Its fixed point is
 the configuration from which one step of the scheme leaves the water at rest: the discrete
-hydrostatic equilibrium. The particles move by ~1e-3 l0 in all; the interior pressure of the
-first step then lies within ~1e-3 rho g h of hydrostatic (docs/decisions.md, "A tank at rest
-starts from the scheme's rest state").
+hydrostatic equilibrium. The particles move by 0.015 l0 at most (the top corners by the
+walls); the interior pressure of the first step then lies within ~1e-3 rho g h of
+hydrostatic (the same entry).
+
+The rest state belongs to the scene's Params (dt, gamma, ...): a run with others (a sweep, a
+calibration) starts from it as from any initial state, and no gradient flows through it.
 """
 
 from __future__ import annotations
