@@ -63,3 +63,9 @@ def test_settle_zero_keeps_the_lattice():
 def test_a_settle_that_is_not_a_whole_number_of_steps_is_refused(value):
     with pytest.raises(ValueError, match="settle must be a whole number"):
         scenes.hydrostatic(l0=0.05, settle=value)
+
+
+def test_a_step_too_large_to_settle_with_is_refused_before_the_relaxation():
+    with pytest.raises(ValueError, match="Courant number"):
+        scenes.hydrostatic(l0=0.05, dt=0.05)
+    assert scenes.hydrostatic(l0=0.05, dt=0.05, settle=0).meta["settle"] == 0

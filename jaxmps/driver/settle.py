@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmps.core import step
+from jaxmps.core import step, timestep
 from jaxmps.core.config import Config
 from jaxmps.core.flags import CAPACITY, FATAL, Flag, describe
 from jaxmps.core.state import Params, State
@@ -62,13 +62,15 @@ def check_steps(steps) -> int:
     return int(steps)
 
 
-def settled(config: Config, params: Params, state: State, steps: int) -> State:
-    """`rest_state` on the host's side: refuses a relaxation that overflowed a capacity or
-    raised a fatal flag (the lattice is then returned to no one), and warns once when a
-    pressure solve missed its tolerance."""
+def settled(config: Config, params: Params, state: State, steps: int, u_ref: float) -> State:
+    """`rest_state` on the host's side. Refuses, with a ValueError that says what to change,
+    a dt past the Courant or viscous limit of the scene's u_ref (as `simulate` would) and a
+    relaxation that overflowed a capacity or raised a fatal flag; warns when a pressure solve
+    missed its tolerance."""
     steps = check_steps(steps)
     if steps == 0:
         return state
+    timestep.check_time_step(config, params, u_ref)
     rest, flags = rest_state(config, params, state, steps)
     flags = int(flags)
     if flags & (FATAL | CAPACITY):

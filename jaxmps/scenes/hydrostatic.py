@@ -75,7 +75,7 @@ def hydrostatic(
         dt=dt,
         physics=dict(gravity=(0.0, -gravity), rho=rho, nu=nu),
     )
-    scene.state = settled(scene.config, scene.params, scene.state, settle)
+    scene.state = settled(scene.config, scene.params, scene.state, settle, scene.meta["u_ref"])
     scene.meta["settle"] = settle
     return scene
 
