@@ -26,6 +26,11 @@ def test_quick_validation_runs_every_case_and_writes_its_tables(tmp_path):
     hydro = rows(tmp_path, "hydrostatic")[0]
     # a tank at rest at h/10 for 0.3 s: bottom pressure within 5 % of rho g h
     assert abs(float(hydro["bottom_p_error"])) < 0.05
+    every = {r["save_every"]: r for r in rows(tmp_path, "tank_every_step")}
+    # the tank at rest from its rest state, a frame at every step: the first step's frame
+    # hydrostatic (from the lattice 0.1 rho g h low), no frame above 0.1 rho g h
+    assert float(every["1"]["first_frame_rms"]) < 0.01
+    assert int(every["1"]["frames_above_0_1"]) == 0
     front = rows(tmp_path, "dam_break_front")[0]
     # the surge front of Martin & Moyce at a/10 within 0.1 a RMS after the best time shift
     assert float(front["rms_shifted"]) < 0.1

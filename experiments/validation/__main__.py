@@ -27,8 +27,14 @@ from experiments import update_docs
 CASES = {
     "hydrostatic": (
         "hydrostatic",
-        "--method sun --gammas none --resolutions 20 40 --t-end 3 --save-every 0 2.5 10",
+        "--method sun --gammas none --resolutions 20 40 --t-end 3 --save-every 0 2.5 10 "
+        "--variants '{\"settle\": 0}'",
         "--method sun --gammas none --resolutions 10 --t-end 0.3 --save-every 5",
+    ),
+    "tank_every_step": (
+        "tank_every_step",
+        "--resolutions 20 40 60 --t-end 10",
+        "--resolutions 10 --t-end 0.2",
     ),
     "dam_break_front": (
         "dam_break_front",
