@@ -63,6 +63,29 @@ def test_surface_particles_are_not_shifted_and_near_surface_only_tangentially():
     assert np.mean(dr[top, 1]) < 0.2 * np.mean(np.abs(dr[top]))
 
 
+@pytest.mark.parametrize("shift_surface", [False, True])
+def test_with_shift_surface_a_gap_in_the_surface_row_closes_along_the_surface(shift_surface):
+    x = fluid_block(0.0, 0.0, 16, 8, L0)
+    top = x[:, 1].max()
+    gap = np.array([0.85, top])
+    x = x[np.hypot(*(x - gap).T) > 1e-9]  # one particle out of the top row
+    c = fluid_only_config(
+        x, L0, max_neighbors=70, row_capacity=80, shifting=True, shift_surface=shift_surface
+    )
+    table, _ = neighbors.build(c, jnp.asarray(x))
+    p = operators.pairs(c, jnp.asarray(x), table)
+    surface = operators.number_density(p) < c.method.surface_beta * c.n0
+    dr = np.asarray(shifting.shift(c, p, surface, 1.0, 0.05, 0.01))
+    beside = (np.abs(x[:, 1] - top) < 1e-9) & (np.abs(x[:, 0] - gap[0]) < 2.5 * L0)
+    assert beside.sum() == 4 and np.asarray(surface)[beside].all()
+    if not shift_surface:
+        assert np.all(dr[np.asarray(surface)] == 0)
+        return
+    # each surface neighbour of the gap moves into it, along the row
+    assert np.all(dr[beside, 0] * (gap[0] - x[beside, 0]) > 0)
+    assert np.mean(np.abs(dr[beside, 1])) < 0.2 * np.mean(np.abs(dr[beside, 0]))
+
+
 @pytest.mark.parametrize("coefficient", [0.0])
 def test_zero_coefficient_means_no_shift(coefficient):
     x = fluid_block(0.0, 0.0, 8, 8, L0) + 0.01

@@ -199,6 +199,8 @@ class Method:
             pressures follow their wall particle by n.grad p = rho n.(g - U'), see boundary.py).
         shifting: particle position shifting after each step (shifting.py) on/off.
         shift_limit: the largest shift of one step, in units of l0.
+        shift_surface: free-surface particles shift too, along the surface only (Lind et
+            al. 2012); off, they stay where the correction put them (shifting.py).
         neighbor_search: "cell" (traditional cell link: cells of size r_s = (re + skin) l0,
             3 x 3 block) or "fine" (Sun et al.: cells of size l0, only the cells a circle of
             radius r_s can touch).
@@ -232,6 +234,7 @@ class Method:
     wall_condition: str = "classic"
     shifting: bool = False
     shift_limit: float = 0.2
+    shift_surface: bool = False
     neighbor_search: str = "cell"
 
     def __post_init__(self) -> None:
@@ -538,6 +541,7 @@ FLAT_KEYS = (
     "wall_condition",
     "shifting",
     "shift_limit",
+    "shift_surface",
     "probes",
     "dummy_owner",
     "wall_dummies",

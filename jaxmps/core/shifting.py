@@ -7,13 +7,16 @@ After each step every interior fluid particle moves by
 (j over neighbours within re_density, walls and dummies included, so particles are also kept
 off the walls), where rbar_i is the mean distance to those neighbours and u_max the largest
 fluid speed. The shift points away from crowded neighbours and vanishes on a regular lattice.
-It is limited to |dr_i| <= shift_limit l0. Free-surface particles (n* < beta n0) are not
-shifted, and particles with a surface particle in their support keep only the tangential part
-of the shift, dr - (dr . n) n with the outward normal n = -sum_j r_ij w_ij / |...| (the
-direction away from the neighbours' weighted centre): with a one-sided support the raw sum
-points out of the fluid, and following it swells the water column (measured: the surface of a
-tank at rest rose by 5 l0 in 1 s without this projection). C is a differentiable parameter
-(Params.shift_coefficient).
+It is limited to |dr_i| <= shift_limit l0. Particles with a surface particle in their support
+keep only the tangential part of the shift, dr - (dr . n) n with the outward normal
+n = -sum_j r_ij w_ij / |...| (the direction away from the neighbours' weighted centre): with a
+one-sided support the raw sum points out of the fluid, and following it swells the water
+column (measured: the surface of a tank at rest rose by 5 l0 in 1 s without this projection).
+Free-surface particles themselves (the PPE's surface set) are not shifted, or, with
+`shift_surface`, shifted by that tangential part too, as Lind, Xu, Stansby & Rogers (2012,
+J. Comput. Phys. 231:1499) do at the free surface: a gap in the surface row then closes along
+the surface, where without it the particle below rises into it. C is a differentiable
+parameter (Params.shift_coefficient).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ def shift(
     # near the surface: tangential part only
     surface_nbr = near & (p.index[:nf] < config.n_active)
     surface_nbr = surface_nbr & fusion.take(surface, jnp.clip(p.index[:nf], 0, config.n_active - 1))
-    near_surface = jnp.any(surface_nbr, axis=1)
+    near_surface = jnp.any(surface_nbr, axis=1) | surface[:nf]
     outward = -operators.sum_along(p, p.w_density[:nf])
     o2 = operators.dot(outward, outward)
     normal = outward / jnp.where(o2 > 0, jnp.sqrt(jnp.where(o2 > 0, o2, 1.0)), 1.0)[:, None]
@@ -51,4 +54,7 @@ def shift(
     size2 = operators.dot(dr, dr)
     too_far = size2 > limit**2
     dr = dr * jnp.where(too_far, limit / jnp.sqrt(jnp.where(too_far, size2, 1.0)), 1.0)[:, None]
-    return jnp.where((surface[:nf] | (count == 0))[:, None], 0.0, dr)
+    still = count == 0
+    if not config.method.shift_surface:
+        still = still | surface[:nf]
+    return jnp.where(still[:, None], 0.0, dr)
