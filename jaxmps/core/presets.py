@@ -8,9 +8,10 @@
   (velocity divergence plus density deviation at the start of the step), Neumann walls,
   particle shifting and the fine cell link.
 - `enhanced()`: sun with three corrections and a surface set, one setting for every scene:
-  a pairwise artificial viscosity on approaching fluid pairs (Monaghan 1992;
-  `step.artificial_viscosity`, alpha = 5), which damps the growing lattice modes behind the
-  pressure flips of a tank at rest; the gradient correction (Khayyer & Gotoh 2011;
+  a pairwise artificial viscosity on every pair of fluid neighbours (Monaghan 1992, in the
+  form of the delta-SPH viscous term of Antuono et al. 2010; `step.artificial_viscosity`,
+  alpha = 2.5), which damps the growing lattice modes behind the pressure flips of a tank at
+  rest; the gradient correction (Khayyer & Gotoh 2011;
   `operators.corrective_matrix`), whose gradient is exact for a linear pressure on a
   disordered lattice; the extrapolated free surface (`pressure.surface_pressure`), which
   puts on the surface rows the pressure l0/2 inside the water; and a free-surface set that
@@ -59,14 +60,15 @@ def sun() -> dict:
 
 
 def enhanced() -> dict:
-    """sun, with the artificial viscosity on fluid pairs at alpha = 5, the gradient
+    """sun, with the artificial viscosity on all fluid pairs at alpha = 2.5, the gradient
     correction, the extrapolated free surface, the neighbour-distribution test at a = 0.5
     and the surface blend at w = 0.1 (see the module docstring)."""
     return dict(
         sun(),
         artificial_viscosity=True,
         av_walls=False,
-        av_alpha=5.0,
+        av_pairs="all",
+        av_alpha=2.5,
         gradient_correction=True,
         free_surface="extrapolated",
         surface_asymmetry=0.5,
