@@ -61,7 +61,9 @@ def test_a_splash_that_leaves_the_domain_is_parked_and_counted(tmp_path):
     assert escaped[0] == 0 and escaped[-1] == 1 and np.all(np.diff(escaped) >= 0)
     out = int(np.argmax(escaped))  # the first step after which it is outside
     hi = shot.config.domain_hi[1]
-    parked = r.positions[:, top, 1] > hi
+    # parked once outside the cell grid, whose top lies at or above domain_hi
+    grid_top = shot.config.domain_lo[1] + shot.config.grid_shape[1] * shot.config.cell_size
+    parked = r.positions[:, top, 1] >= grid_top
     assert parked[-1] and np.all(r.velocities[parked, top] == 0.0)
     assert np.all(r.positions[parked, top] == r.positions[-1, top])  # where it left
     assert np.all(np.isfinite(r.pressures)) and out > 0

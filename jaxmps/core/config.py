@@ -154,9 +154,9 @@ class Method:
         dynamic_stabilisation: the dynamic stabilisation (DS) of Tsuruta, Khayyer & Gotoh
             (2013, Comput. Fluids 82:158) after the pressure correction (step.stabilise).
         ds_distance: in units of l0; DS acts on pairs closer than this (d_DS / l0).
-        artificial_viscosity: a pairwise artificial viscosity on approaching pairs after
-            Monaghan (1992, Annu. Rev. Astron. Astrophys. 30:543), in the explicit part
-            (step.artificial_viscosity; coefficient Params.av_alpha, velocity scale
+        artificial_viscosity: a pairwise artificial viscosity after Monaghan (1992, Annu.
+            Rev. Astron. Astrophys. 30:543), in the explicit part, on the pairs av_pairs
+            names (step.artificial_viscosity; coefficient Params.av_alpha, velocity scale
             sqrt(|g| l0)).
         av_walls: the artificial viscosity counts wall and dummy neighbours (at their own
             velocity) as well as fluid ones (off: fluid pairs only; with the walls the
